@@ -13,7 +13,10 @@ docs/validation-sphere.md between the ``validate_sphere`` markers (the doc's blo
 ``--series refine refine0 box --levels 5 8 10 --write-doc``, about 55 min of one unloaded core).
 Default (what ``make validate`` runs, printing only): all three series at D/h 5 and 8, about
 25 min on one core; ``--quick``: ``refine`` at D/h 5 and 8 (about 6 min). ``--cache FILE`` keeps
-finished runs in a JSON file and reuses them.
+finished runs in a JSON file and reuses them. The runs behind the doc are kept in
+``benchmarks/data/validate_sphere_runs.json`` (the D/h 5-10 entries transcribed from the doc's
+tables, C_D to 4 decimals, as their first cache was not kept; later runs written by the script), so
+``--cache benchmarks/data/validate_sphere_runs.json --cached-only --write-doc`` regenerates the doc.
 """
 
 from __future__ import annotations
