@@ -270,12 +270,21 @@ class FluidSolver:
         can set the velocity at chosen points exactly (before the projection). Both groups may be
         registered; the predictor group runs first, callbacks of a group in registration order, and
         the two groups share the force arrays (zeroed before each group).
+
+        Sparse forcings: a forcing with ``sparse = True`` and a method
+        ``apply_sparse(stage, tu, tv, tw, scale)`` writes ``f`` only at points it knows and leaves
+        ``f`` zero everywhere after ``apply_sparse``, which adds ``scale * f`` to ``tu, tv, tw`` on
+        cells 1..n at those points (the velocity, or the implicit solve's right-hand side) and zeroes
+        ``f`` there. When every forcing of a group is sparse, the solver neither zeroes nor adds the
+        full force arrays for that group (``f`` is zero on entry all the same); otherwise it runs the
+        dense path for all of them (``apply_sparse`` is not called).
         """
         if when not in FORCING_STAGES:
             raise InputError(f"when must be one of {FORCING_STAGES}, got {when!r}.", field="when")
         if self._f is None:
             shape = self.box.padded_shape
             self._f = [np.zeros(shape), np.zeros(shape), np.zeros(shape)]
+            self._f_dirty = False  # f may be non-zero (after a dense group, or an interrupted one)
         (self._forcings if when == "predictor" else self._forcings_after).append(forcing)
 
     def add_post_step(self, hook: PostStep) -> None:
@@ -420,17 +429,25 @@ class FluidSolver:
                     bfill.apply(self._fill_predicted)
                 f = self._f
                 assert f is not None
-                for a in f:
-                    a.fill(0.0)
+                # sparse forcings (all of the group): f is zero on entry, each adds and clears its points
+                sparse = all(getattr(fc, "sparse", False) for fc in self._forcings)
+                if not sparse or self._f_dirty:
+                    for a in f:
+                        a.fill(0.0)
+                self._f_dirty = True
                 stage = Substep(self.step_count, k, t0 + (rk.c[k - 1] if k else 0.0) * dt, adt, tk,
                                 u, v, w, f[0], f[1], f[2], self.box)
                 for forcing in self._forcings:
                     forcing(stage)
                 if self._implicit:
                     K.add_scaled(u, v, w, d[0], d[1], d[2], -1.0, nx, ny, nz)
-                    K.add_scaled(d[0], d[1], d[2], f[0], f[1], f[2], adt, nx, ny, nz)
+                target = (d[0], d[1], d[2]) if self._implicit else (u, v, w)
+                if sparse:
+                    for forcing in self._forcings:
+                        forcing.apply_sparse(stage, *target, adt)
+                    self._f_dirty = False
                 else:
-                    K.add_scaled(u, v, w, f[0], f[1], f[2], adt, nx, ny, nz)
+                    K.add_scaled(*target, f[0], f[1], f[2], adt, nx, ny, nz)
             if self._implicit:
                 self._solve_helmholtz(k, dt)
                 K.add_interior(u, v, w, d[0], d[1], d[2], nx, ny, nz)
@@ -439,13 +456,21 @@ class FluidSolver:
                 # the force sees u* after the viscous update and is added as a velocity increment
                 f = self._f
                 assert f is not None
-                for a in f:
-                    a.fill(0.0)
+                sparse = all(getattr(fc, "sparse", False) for fc in self._forcings_after)
+                if not sparse or self._f_dirty:
+                    for a in f:
+                        a.fill(0.0)
+                self._f_dirty = True
                 stage = Substep(self.step_count, k, t0 + (rk.c[k - 1] if k else 0.0) * dt, adt, tk,
                                 u, v, w, f[0], f[1], f[2], self.box, "after_viscous")
                 for forcing in self._forcings_after:
                     forcing(stage)
-                K.add_scaled(u, v, w, f[0], f[1], f[2], adt, nx, ny, nz)
+                if sparse:
+                    for forcing in self._forcings_after:
+                        forcing.apply_sparse(stage, u, v, w, adt)
+                    self._f_dirty = False
+                else:
+                    K.add_scaled(u, v, w, f[0], f[1], f[2], adt, nx, ny, nz)
                 bfill.apply(self._fill_predicted)
             self._project(adt, adt * self.nu / 2.0 if self._implicit else 0.0)
             self._h, self._hold = self._hold, self._h

@@ -11,6 +11,13 @@ overlapping supports leave). ``A_l h`` is the marker volume (face area times one
 then adds ``adt f`` and projects. The force on the fluid, ``rho sum_l F_l A_l h``, is minus the
 hydrodynamic force on the bodies (plus the rate of change of the momentum they enclose).
 
+Sparse forcing: the forcing writes ``f`` only at its markers' stencil points, so when every forcing
+of a group says so (``sparse = True`` and ``apply_sparse``, as :class:`ImmersedBoundary` does), the
+fluid neither zeroes nor adds the full force arrays: ``f`` is zero outside the stencils on entry (an
+invariant), and ``apply_sparse`` adds ``adt f`` at the stencil points and clears them (the same
+velocity bit for bit as the dense pass). With other forcings in the group the fluid's dense path runs
+as before.
+
 Two schemes (:meth:`ImmersedBoundary.attach`):
 
 - ``"predictor"`` (``fluid.add_forcing(ib)``, the default): the direct forcing above on the explicit
@@ -178,6 +185,8 @@ class ImmersedBoundary:
         self.correction = np.zeros((m, 3))  # two-stage: the after-viscous correction of the last substep
         self._total = np.zeros((m, 3))  # two-stage: accumulated total marker force G_l
         self.scheme = "predictor"
+        #: offer the fluid the sparse path (``apply_sparse``) when the IB forcings are alone in a group
+        self.sparse = True
         self.last_time_s = 0.0
         self.force_history: list[tuple[float, np.ndarray]] = []
 
@@ -208,7 +217,7 @@ class ImmersedBoundary:
         if scheme == "predictor":
             fluid.add_forcing(self)
         else:
-            fluid.add_forcing(self.spread_total)
+            fluid.add_forcing(_SpreadTotal(self))
             fluid.add_forcing(self, when="after_viscous")
         if record_force:
             fluid.add_post_step(self._record)
@@ -231,6 +240,15 @@ class ImmersedBoundary:
                 K.spread9(self._F, self._coef, mk.stencil[name], mk.phi[name], f, self._total, -1)
             else:
                 K.spread(self._F, self._coef, mk.idx[name], mk.phi[name], f)
+
+    def apply_sparse(self, stage: Substep, tu: np.ndarray, tv: np.ndarray, tw: np.ndarray,
+                     scale: float) -> None:
+        """The fluid's sparse end of a group (see the module docstring): ``t += scale f`` on cells
+        1..n at this substep's stencil points, then ``f = 0`` there (``stage.fx`` into ``tu``, ...)."""
+        nx, ny, nz = stage.box.cells
+        st = self.markers.stencil
+        for name, f, t in zip("uvw", (stage.fx, stage.fy, stage.fz), (tu, tv, tw), strict=True):
+            K.apply9(f, st[name], t, scale, nx, ny, nz)
 
     def __call__(self, stage: Substep) -> None:
         t_end = stage.time_s + stage.dt_substep_s  # the target velocity at the end of the substep
@@ -279,3 +297,22 @@ class ImmersedBoundary:
             K.interpolate9(fld, mk.stencil[name], mk.phi[name], self._iu)
             worst = max(worst, float(np.abs(self._iu - mk.U[:, c]).max()))
         return worst
+
+
+class _SpreadTotal:
+    """The two-stage scheme's predictor forcing (:meth:`ImmersedBoundary.spread_total`) with the
+    IB's sparse protocol (it writes ``f`` at the same stencil points)."""
+
+    def __init__(self, ib: ImmersedBoundary):
+        self.ib = ib
+
+    @property
+    def sparse(self) -> bool:
+        return self.ib.sparse
+
+    def __call__(self, stage: Substep) -> None:
+        self.ib.spread_total(stage)
+
+    def apply_sparse(self, stage: Substep, tu: np.ndarray, tv: np.ndarray, tw: np.ndarray,
+                     scale: float) -> None:
+        self.ib.apply_sparse(stage, tu, tv, tw, scale)

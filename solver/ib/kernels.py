@@ -366,6 +366,29 @@ def spread9(values, coef, st, phi, field, total, c):
 
 
 @njit(cache=True)
+def apply9(f, st, target, scale, nx, ny, nz):
+    """Sparse end of a forcing group: at every point of the compact stencils ``st`` (M, 9),
+    ``target += scale f`` if the point is on cells 1..n (what the fluid's dense ``add_scaled`` does
+    there), and ``f = 0`` (ghost points too). The first visit of a point adds its whole ``f`` and
+    clears it, so overlapping stencils add it once: where ``f`` is zero elsewhere, the same ``target``
+    bit for bit as the dense pass, and ``f`` zero everywhere after."""
+    for m in range(st.shape[0]):
+        for a in range(3):
+            ii = st[m, a]
+            iin = 1 <= ii <= nx
+            for b in range(3):
+                jj = st[m, 3 + b]
+                ijn = iin and 1 <= jj <= ny
+                for c in range(3):
+                    kk = st[m, 6 + c]
+                    val = f[ii, jj, kk]
+                    if val != 0.0:  # (a zero f adds nothing: u + 0 = u)
+                        if ijn and 1 <= kk <= nz:
+                            target[ii, jj, kk] += scale * val
+                        f[ii, jj, kk] = 0.0
+
+
+@njit(cache=True)
 def face_markers(nodes, vel, faces, start, X, U, normal, area):
     """Markers of one body into rows ``start..start+F`` of X, U (face-mean velocity), unit normal
     (right-hand rule on the face's node order) and area."""
