@@ -92,6 +92,11 @@ class MarkerSet:
         self._off = {f: field_offset(f) for f in fields}
         self._have_stencils = False
         self.retraction_m = float(retraction_m)
+        # the distinct stencil points per field (flat padded indices; built when asked for)
+        self._points: dict[str, np.ndarray] = {}
+        self._n_points = {f: 0 for f in fields}
+        self._points_stale = True
+        self._mask: np.ndarray | None = None
 
     @property
     def idx(self) -> dict[str, np.ndarray]:
@@ -111,6 +116,22 @@ class MarkerSet:
                 K.compact_stencil(self._idx[f], self._stencil[f])
             self._stencil_stale = False
         return self._stencil
+
+    def points(self, field: str) -> np.ndarray:
+        """The distinct grid points of the current stencils of ``field``, flat indices into the
+        padded array (each once; built after every stencil update when first asked for)."""
+        if self._points_stale:
+            if self._mask is None:
+                size = int(np.prod(self.box.padded_shape))
+                if size >= 2 ** 31:
+                    raise InputError("The box is too large for 32-bit point indices.", field="cells")
+                self._mask = np.zeros(self.box.padded_shape, dtype=np.uint8)
+                cap = min(27 * self.n, size)
+                self._points = {f: np.zeros(cap, dtype=np.int32) for f in self.fields}
+            for f in self.fields:
+                self._n_points[f] = K.touched_points(self.stencil[f], self._mask, self._points[f])
+            self._points_stale = False
+        return self._points[field][:self._n_points[field]]
 
     @property
     def moving(self) -> bool:
@@ -145,6 +166,7 @@ class MarkerSet:
                         K.mls_weights(self.X, self._origin, self._h, self._n, self._off[f], self._per,
                                       self._idx[f], phi[f], self.dphi[f], False)
             self._idx_stale, self._stencil_stale = self.compact, not self.compact
+            self._points_stale = True
             self._have_stencils = True
 
 
@@ -246,9 +268,10 @@ class ImmersedBoundary:
         """The fluid's sparse end of a group (see the module docstring): ``t += scale f`` on cells
         1..n at this substep's stencil points, then ``f = 0`` there (``stage.fx`` into ``tu``, ...)."""
         nx, ny, nz = stage.box.cells
-        st = self.markers.stencil
+        mk = self.markers
         for name, f, t in zip("uvw", (stage.fx, stage.fy, stage.fz), (tu, tv, tw), strict=True):
-            K.apply9(f, st[name], t, scale, nx, ny, nz)
+            pts = mk.points(name)
+            K.apply_points(f, pts, pts.shape[0], t, scale, nx, ny, nz)
 
     def __call__(self, stage: Substep) -> None:
         t_end = stage.time_s + stage.dt_substep_s  # the target velocity at the end of the substep

@@ -366,26 +366,50 @@ def spread9(values, coef, st, phi, field, total, c):
 
 
 @njit(cache=True)
-def apply9(f, st, target, scale, nx, ny, nz):
-    """Sparse end of a forcing group: at every point of the compact stencils ``st`` (M, 9),
-    ``target += scale f`` if the point is on cells 1..n (what the fluid's dense ``add_scaled`` does
-    there), and ``f = 0`` (ghost points too). The first visit of a point adds its whole ``f`` and
-    clears it, so overlapping stencils add it once: where ``f`` is zero elsewhere, the same ``target``
-    bit for bit as the dense pass, and ``f`` zero everywhere after."""
+def touched_points(st, mask, out):
+    """The distinct grid points of the compact stencils ``st`` (M, 9), as flat indices into the
+    padded array, into ``out`` (in order of first appearance); returns their count. ``mask`` (the
+    padded shape, uint8) must be zero on entry and is zero on exit."""
+    n1, n2 = mask.shape[1], mask.shape[2]
+    cnt = 0
     for m in range(st.shape[0]):
         for a in range(3):
             ii = st[m, a]
-            iin = 1 <= ii <= nx
             for b in range(3):
                 jj = st[m, 3 + b]
-                ijn = iin and 1 <= jj <= ny
                 for c in range(3):
                     kk = st[m, 6 + c]
-                    val = f[ii, jj, kk]
-                    if val != 0.0:  # (a zero f adds nothing: u + 0 = u)
-                        if ijn and 1 <= kk <= nz:
-                            target[ii, jj, kk] += scale * val
-                        f[ii, jj, kk] = 0.0
+                    if mask[ii, jj, kk] == 0:
+                        mask[ii, jj, kk] = 1
+                        out[cnt] = (ii * n1 + jj) * n2 + kk
+                        cnt += 1
+    for q in range(cnt):
+        p = out[q]
+        ii = p // (n1 * n2)
+        r = p - ii * (n1 * n2)
+        jj = r // n2
+        mask[ii, jj, r - jj * n2] = 0
+    return cnt
+
+
+@njit(cache=True)
+def apply_points(f, points, count, target, scale, nx, ny, nz):
+    """Sparse end of a forcing group: at each of the distinct points ``points[:count]`` (flat
+    indices, :func:`touched_points`), ``target += scale f`` if the point is on cells 1..n (what the
+    fluid's dense ``add_scaled`` does there) and ``f = 0`` (ghost points too): where ``f`` is zero
+    elsewhere, the same ``target`` bit for bit as the dense pass, and ``f`` zero everywhere after."""
+    n1, n2 = f.shape[1], f.shape[2]
+    for q in range(count):
+        p = points[q]
+        ii = p // (n1 * n2)
+        r = p - ii * (n1 * n2)
+        jj = r // n2
+        kk = r - jj * n2
+        val = f[ii, jj, kk]
+        if val != 0.0:  # (a zero f adds nothing: u + 0 = u)
+            if 1 <= ii <= nx and 1 <= jj <= ny and 1 <= kk <= nz:
+                target[ii, jj, kk] += scale * val
+            f[ii, jj, kk] = 0.0
 
 
 @njit(cache=True)

@@ -85,20 +85,26 @@ def test_sparse_forcing_equals_the_dense_path_bit_for_bit(kind, viscous, scheme,
         assert all(zero_a), "the sparse path must leave the force arrays zero"
 
 
-def test_apply9_adds_each_point_once_and_clears_ghosts():
+def test_apply_points_adds_each_point_once_and_clears_ghosts():
     rng = np.random.default_rng(3)
     n = (5, 6, 4)
     shape = tuple(m + 2 for m in n)
     f = np.zeros(shape)
-    st = np.array([[0, 1, 2, 2, 3, 4, 1, 2, 3], [1, 2, 3, 5, 6, 7, 3, 4, 5]], dtype=np.int32)
+    # two overlapping stencils, one reaching the ghost layers 0 and n + 1
+    st = np.array([[0, 1, 2, 2, 3, 4, 1, 2, 3], [1, 2, 3, 4, 5, 6, 3, 4, 5]], dtype=np.int32)
     mask = np.zeros(shape, dtype=bool)
     for m in range(2):
         mask[np.ix_(st[m, :3], st[m, 3:6], st[m, 6:])] = True
+    seen = np.zeros(shape, dtype=np.uint8)
+    pts = np.zeros(54, dtype=np.int32)
+    count = K.touched_points(st, seen, pts)
+    assert count == mask.sum() < 54 and not seen.any()  # distinct points only; the mask is left zero
+    assert np.array_equal(np.sort(pts[:count]), np.flatnonzero(mask))
     f[mask] = rng.standard_normal(mask.sum())
     u = rng.standard_normal(shape)
     dense = u.copy()
     inner = (slice(1, n[0] + 1), slice(1, n[1] + 1), slice(1, n[2] + 1))
     dense[inner] += 0.3 * f[inner]
-    K.apply9(f, st, u, 0.3, *n)
+    K.apply_points(f, pts, count, u, 0.3, *n)
     assert np.array_equal(u, dense) and not f.any()
-    assert mask[0].any() and mask[:, 7].any()  # ghost points were touched (and cleared, not added)
+    assert mask[0].any() and mask[:, :, 5].any()  # ghost points were touched (and cleared, not added)
