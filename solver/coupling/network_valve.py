@@ -34,6 +34,14 @@ the membrane is massless in this scheme, so it cannot be sub-cycled without sub-
 implicit IB force is not available. The measured stable step and the cost per simulated ms are in
 ``docs/validation-valve-network.md`` (``benchmarks/validate_valve_network.py``).
 
+Measured at 2.5 mm (``docs/validation-valve-network.md``): stable up to 4 x ``sqrt(rho h^3 / k_max)`` (139
+us), diverging at 6 x; 0.22 s wall per simulated ms for the normal valve (9x the reduced-order cusps, the
+same cost per step). **With the paper's geometry the valve does not open at this grid**: the 0.4 mm
+coaptation gap is 0.16 cells, the three free edges move with one interpolated velocity and the cusps inflate
+as one closed dome (forward volume 1.8 mL against 71 mL). A coaptation gap of a cell (``coaptation_gap_mm``)
+lets them start to open but the paper material then blows up at a commissure (strain 1, t = 0.295 s); softer
+leaflets (E x 0.1) open (GOA 0.7-0.77 of the annulus) and do not seal within 80 ms (RF 10-19 %).
+
 Outputs (as the scene where the quantity is the same): geometric orifice area over time (projection of the
 current cusp triangles, :func:`geometric_orifice_area`, every ``goa_every_s``), peak jet velocity (max |u|
 at cell centres in the root between annulus and STJ while the GOA is at least half its maximum), mean and
@@ -138,6 +146,9 @@ def run_network_valve(case: Case, h_mm: float = 2.5, progress: ProgressFn | None
     material : the cusps' material (default :class:`MembraneMaterial`, E_f 2 MPa, E_c 0.5 MPa, Fung 10 / 5),
         scaled by the Case's ``stiffness_scale``.
     goa_every_s : interval of the geometric-orifice-area samples (the GOA is also taken at the end).
+    marker_cells : cusp node spacing in cells (the scene's LEAFLET_MARKERS).
+    coaptation_gap_mm : the closed cusps' gap (:class:`LeafletParameters`; None: its 0.4 mm). Below about
+        two cells the free edges move together (module docstring).
 
     Returns ``{"metrics", "timeseries", "goa", "fields", "info"}``. Raises InputError, SolverDiverged (with
     ``cause``, step and time) and Cancelled.
