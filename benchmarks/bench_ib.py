@@ -5,19 +5,27 @@ the same run (best of ``--repeats``):
 
 - fluid: one fluid RK3 step without bodies (the baseline, = 1), measured again before and after each
   row's timings (the row's ratios use the smaller of the two);
-- IB: the forcing of one fluid step (three substeps: markers, the MLS stencils of the moved markers
-  once, interpolation, two direct-forcing sweeps, spreading);
-- IB unfused: the same IB step through the former interpolate / direct_forcing / spread sequence on
+- IB: the forcing of one fluid step as the fluid runs it (three substeps: markers, the MLS stencils
+  of the moved markers once, interpolation, two direct-forcing sweeps, spreading, and the sparse
+  ``apply_sparse`` that adds ``adt f`` at the stencil points and clears them);
+- IB dense: the same with the fluid's dense path (``ib.sparse = False``: the force arrays zeroed,
+  the forcing, ``add_scaled`` of the full arrays; the same velocity bit for bit);
+- IB in fluid: a fluid step with the IB attached (new stencils every step) minus the fluid step, for
+  the sparse and the dense path (the end-to-end check of the two rows above);
+- IB unfused: the dense IB step through the former interpolate / direct_forcing / spread sequence on
   the (M, 27, 3) indices (``ImmersedBoundary._fused = False``; the same forces bit for bit);
-- IB parts: the zeroing of the force arrays (three substeps), the three marker updates (stencils
-  once), and the rest (the sweeps' gathers and spreads);
+- IB parts: the sparse apply (three substeps), the three marker updates (stencils once), and the
+  rest (the sweeps' gathers and spreads); the dense path's zeroing and full add for comparison;
 - IB before: the same unfused IB step with the former kernels (``tests/solver/ib/mls_reference.py``: generic
   Cholesky MLS weights, interpolation and spreading reading all 81 indices) swapped in;
 - MLS: the stencils of one field for all markers, closed-form kernel against the former one;
 - loads: face loads and WSS on both sides (once per step; the FSI loop needs them every step);
 - structure: ``SpringNetwork.advance(dt, node loads)`` over one fluid step with the face loads, a
   third to each node: explicit Verlet sub-cycled at its stability limit, and the implicit (backward
-  Euler) integrator in one step.
+  Euler) integrator in one step. The implicit step's cost changes from step to step (its CG count
+  grows from about 25 to the cap of 500 per body over the first steps from the random velocities):
+  the mean over ``--repeats`` consecutive steps after the first is what the target row uses, the
+  best of them (what earlier versions reported) is printed beside it.
 
 Target of issue #5: IB + structure under 30 % of the fluid step at 128^3 with 50k markers.
 
@@ -37,6 +45,7 @@ import numba
 import numpy as np
 
 from solver.fluid import FluidParameters, FluidSolver, Substep, TimeStepping
+from solver.fluid import kernels as FK
 from solver.grid import Box, Periodic
 from solver.ib import DeformableBody, ImmersedBoundary, LoadEvaluator
 from solver.ib import kernels as IK
@@ -58,6 +67,20 @@ def best_of(fn, repeats: int) -> float:
         t0 = time.perf_counter()
         fn()
         best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def best_of_alternating(fns, repeats: int, setup=None) -> list[float]:
+    """Best time of each function, calling them in turn ``repeats`` times (the shared machine's
+    load drifts: alternating keeps the comparison fair); ``setup(i)`` runs untimed before ``fns[i]``."""
+    best = [math.inf] * len(fns)
+    for _ in range(repeats):
+        for i, fn in enumerate(fns):
+            if setup is not None:
+                setup(i)
+            t0 = time.perf_counter()
+            fn()
+            best[i] = min(best[i], time.perf_counter() - t0)
     return best
 
 
@@ -133,10 +156,15 @@ def main() -> None:
     n = args.n
     box = Box((n, n, n), (L, L, L), default=Periodic())
     rho, nu = 1060.0, 4e-6
-    fluid = FluidSolver(box, FluidParameters(kinematic_viscosity_m2_per_s=nu, density_kg_per_m3=rho),
-                        TimeStepping(), planner_effort="FFTW_ESTIMATE", threads=args.threads)
-    fluid.set_velocity(u=lambda x, y, z: 0.5 + 0.1 * np.sin(2 * np.pi * y / L),
-                       v=lambda x, y, z: 0.1 * np.sin(2 * np.pi * z / L))
+
+    def make_fluid() -> FluidSolver:
+        fl = FluidSolver(box, FluidParameters(kinematic_viscosity_m2_per_s=nu, density_kg_per_m3=rho),
+                         TimeStepping(), planner_effort="FFTW_ESTIMATE", threads=args.threads)
+        fl.set_velocity(u=lambda x, y, z: 0.5 + 0.1 * np.sin(2 * np.pi * y / L),
+                        v=lambda x, y, z: 0.1 * np.sin(2 * np.pi * z / L))
+        return fl
+
+    fluid = make_fluid()
     dt = 0.5 * (L / n) / 0.7
     fluid.advance(steps=1, dt=dt)  # compile
     t_fluid = best_of(lambda: fluid.advance(steps=1, dt=dt), args.repeats)
@@ -161,22 +189,68 @@ def main() -> None:
 
         def ib_step(ib=ib, f=f, work=work) -> None:
             ib.markers._X_last.fill(np.nan)  # the structure moved since the last step: new stencils once
-            for k in range(3):
-                for a in f:
-                    a.fill(0.0)
-                stage = Substep(step=0, substep=k, time_s=0.0, dt_substep_s=dt / 3, time_end_s=dt / 3,
+            for k in range(3):  # what the fluid's forcing part does in each substep
+                if not ib.sparse:
+                    for a in f:
+                        a.fill(0.0)
+                adt = dt / 3
+                stage = Substep(step=0, substep=k, time_s=0.0, dt_substep_s=adt, time_end_s=adt,
                                 u=work["u"], v=work["v"], w=work["w"], fx=f[0], fy=f[1], fz=f[2], box=box)
                 ib(stage)
+                if ib.sparse:
+                    ib.apply_sparse(stage, work["u"], work["v"], work["w"], adt)
+                else:
+                    FK.add_scaled(work["u"], work["v"], work["w"], f[0], f[1], f[2], adt, n, n, n)
 
+        fluid_ib = make_fluid()
+        fluid_ib.add_forcing(ib)
+        fluid_ib.add_post_step(lambda fl, step, t, dts, mk=ib.markers: mk._X_last.fill(np.nan))
         mk = ib.markers
         ev = LoadEvaluator(box, mk.n, sides=(1, -1))
         # the baseline again, next to this row's timings (the shared machine's load drifts)
         t_fl = [best_of(lambda: fluid.advance(steps=1, dt=dt), args.repeats)]
+        ib.sparse = False
+        ib_step()  # compile the dense path
+        ib.sparse = True
+        for a in f:  # the dense path leaves f set; the sparse one needs it zero
+            a.fill(0.0)
         ib_step()
-        t_ib = best_of(ib_step, args.repeats)
-        # parts of the IB step: the force arrays zeroed (the fluid's part), the three marker updates
+
+        def sparse_or_dense(i, ib=ib, f=f) -> None:
+            ib.sparse = i == 0
+            for a in f:
+                a.fill(0.0)
+
+        # the IB step, sparse (as the fluid now runs it) and dense, in turn
+        t_ib, t_ib_dense = best_of_alternating([ib_step, ib_step], args.repeats, sparse_or_dense)
+        ib.sparse = True
+        for a in f:
+            a.fill(0.0)
+        # parts of the IB step: the sparse apply (the fluid's part), the three marker updates
         # (stencils once); the rest is the sweeps (gathers and spreads)
+
+        def apply3(ib=ib, f=f, work=work) -> None:
+            stage = Substep(step=0, substep=0, time_s=0.0, dt_substep_s=dt / 3, time_end_s=dt / 3,
+                            u=work["u"], v=work["v"], w=work["w"], fx=f[0], fy=f[1], fz=f[2], box=box)
+            for _ in range(3):
+                ib.apply_sparse(stage, work["u"], work["v"], work["w"], dt / 3)
+
+        t_apply = best_of(apply3, args.repeats)
         t_zero = best_of(lambda f=f: [a.fill(0.0) for _ in range(3) for a in f], args.repeats)
+        t_add = best_of(lambda f=f, w=work: [FK.add_scaled(w["u"], w["v"], w["w"], f[0], f[1], f[2], 0.0,
+                                                           n, n, n) for _ in range(3)], args.repeats)
+        # end to end: fluid steps with the IB attached (new stencils every step, as if the structure
+        # moved), sparse and dense path, in turn with the fluid step without bodies
+        for sparse in (False, True):
+            ib.sparse = sparse
+            fluid_ib.advance(steps=1, dt=dt)
+        t_e2e = best_of_alternating([lambda: fluid.advance(steps=1, dt=dt),
+                                     lambda fl=fluid_ib: fl.advance(steps=1, dt=dt),
+                                     lambda fl=fluid_ib: fl.advance(steps=1, dt=dt)], args.repeats,
+                                    lambda i, ib=ib: setattr(ib, "sparse", i != 2))
+        t_fl.append(t_e2e[0])
+        t_in = {True: t_e2e[1] - t_e2e[0], False: t_e2e[2] - t_e2e[0]}  # minus the fluid step in turn
+        ib.sparse = True
 
         def updates(mk=ib.markers) -> None:
             mk._X_last.fill(np.nan)
@@ -185,6 +259,7 @@ def main() -> None:
 
         t_upd = best_of(updates, args.repeats)
         ib._fused = False  # the former interpolate / direct_forcing / spread sequence (same forces)
+        ib.sparse = False
         ib_step()
         t_ib_unfused = best_of(ib_step, args.repeats)
         # MLS stencils of one field: closed form (now) against the former Cholesky kernel (before)
@@ -204,6 +279,9 @@ def main() -> None:
         finally:
             IK.mls_weights, IK.interpolate, IK.spread = saved
             ib._fused = True
+            ib.sparse = True
+            for a in f:
+                a.fill(0.0)
         ib_step()
         t_mls = best_of(lambda mk=mk, a=mls_args: IK.mls_weights(mk.X, *a), args.repeats)
         ev.evaluate(pad, mk.X, mk.normal, mk.area, rho, nu)
@@ -220,40 +298,57 @@ def main() -> None:
             for net, nl in zip(group, loads, strict=True):
                 net.advance(dt, nl)  # compile, first step from the random velocities
             before = sum(net.substeps_taken for net in group)
-            cg = [0]
+            cg = []
 
             def struct_step(group=group, cg=cg, loads=loads) -> None:
+                cg.append([])
                 for net, nl in zip(group, loads, strict=True):
                     net.advance(dt, nl)
-                    cg[0] += net.last_linear_iterations
+                    cg[-1].append(net.last_linear_iterations)
 
-            t = best_of(struct_step, reps)
+            times = []
+            for _ in range(reps):
+                t0 = time.perf_counter()
+                struct_step()
+                times.append(time.perf_counter() - t0)
             substeps = (sum(net.substeps_taken for net in group) - before) / reps / len(group)
-            res[integ] = (t, substeps, cg[0] / reps)
+            res[integ] = (float(np.mean(times)), substeps, sum(map(sum, cg)) / reps, min(times), cg)
         t_fl.append(best_of(lambda: fluid.advance(steps=1, dt=dt), args.repeats))
         nodes = sum(net.mesh.n_nodes for net in nets["implicit"])
         rows.append((mk.n, nodes, min(t_fl), t_ib, t_ib_old, t_mls_old, t_mls, t_load, res, t_ib_unfused,
-                     t_zero, t_upd))
+                     t_zero, t_upd, t_apply, t_add, t_ib_dense, t_in))
     load1 = os.getloadavg()
-    print(f"\n{'markers':>8} {'nodes':>7} {'fluid ms':>8} {'IB ms':>7} {'loads ms':>8} {'impl ms':>8} "
-          f"{'CG it':>6} "
-          f"{'Verlet ms':>9} {'substeps':>8} | {'IB/fl':>6} {'loads/fl':>8} {'impl/fl':>7} {'Verlet/fl':>9} "
-          f"{'IB+impl/fl':>10} | IB unfused ms, /fl | IB before ms, /fl | MLS field ms before/after")
-    for mcount, nodes, t_fluid, t_ib, t_ib_old, t_mo, t_mn, t_load, res, t_ibu, _tz, _tu in rows:
-        t_imp, _s, cg = res["implicit"]
-        t_ver, nsub, _c = res["verlet"]
-        print(f"{mcount:>8} {nodes:>7} {t_fluid * 1e3:>8.1f} {t_ib * 1e3:>7.1f} {t_load * 1e3:>8.1f} "
-              f"{t_imp * 1e3:>8.1f} "
-              f"{cg:>6.0f} {t_ver * 1e3:>9.1f} {nsub:>8.0f} | {t_ib / t_fluid:>6.3f} "
-              f"{t_load / t_fluid:>8.3f} "
-              f"{t_imp / t_fluid:>7.3f} {t_ver / t_fluid:>9.3f} {(t_ib + t_imp) / t_fluid:>10.3f} | "
-              f"{t_ibu * 1e3:.1f}, {t_ibu / t_fluid:.3f} | "
+    print(f"\n{'markers':>8} {'nodes':>7} {'fluid ms':>8} {'IB ms':>7} {'dense':>7} {'in fl':>7} "
+          f"{'dense':>7} {'impl ms':>8} {'best':>7} {'CG it':>6} | {'IB/fl':>6} {'dense':>6} {'in fl':>6} "
+          f"{'dense':>6} {'impl/fl':>7} {'best':>6} {'IB+impl/fl':>10} {'best':>6}")
+    for r in rows:
+        mcount, nodes, t_fluid, t_ib = r[0], r[1], r[2], r[3]
+        t_ibd, t_in = r[14], r[15]
+        t_imp, _s, cg, t_imp_best, _cgs = r[8]["implicit"]
+        print(f"{mcount:>8} {nodes:>7} {t_fluid * 1e3:>8.1f} {t_ib * 1e3:>7.1f} {t_ibd * 1e3:>7.1f} "
+              f"{t_in[True] * 1e3:>7.1f} {t_in[False] * 1e3:>7.1f} {t_imp * 1e3:>8.1f} "
+              f"{t_imp_best * 1e3:>7.1f} {cg:>6.0f} | {t_ib / t_fluid:>6.3f} {t_ibd / t_fluid:>6.3f} "
+              f"{t_in[True] / t_fluid:>6.3f} {t_in[False] / t_fluid:>6.3f} {t_imp / t_fluid:>7.3f} "
+              f"{t_imp_best / t_fluid:>6.3f} "
+              f"{(t_ib + t_imp) / t_fluid:>10.3f} {(t_ib + t_imp_best) / t_fluid:>6.3f}")
+    print("(IB: sparse path, as the fluid now runs it; dense: the zeroing + forcing + full add; in fl: fluid "
+          "step with the IB minus the fluid step, timed in turn; impl: mean of the consecutive implicit "
+          "steps, best: the cheapest of them)")
+    for r in rows:
+        print(f"implicit CG iterations per step and body at {r[0]} markers: {r[8]['implicit'][4]}")
+    print(f"\n{'markers':>8} {'loads ms':>8} {'Verlet ms':>9} {'substeps':>8} | {'loads/fl':>8} "
+          f"{'Verlet/fl':>9} | IB unfused ms, /fl | IB before ms, /fl | MLS field ms before/after")
+    for mcount, _nodes, t_fluid, _t_ib, t_ib_old, t_mo, t_mn, t_load, res, t_ibu, *_rest in rows:
+        t_ver, nsub, *_c = res["verlet"]
+        print(f"{mcount:>8} {t_load * 1e3:>8.1f} {t_ver * 1e3:>9.1f} {nsub:>8.0f} | {t_load / t_fluid:>8.3f} "
+              f"{t_ver / t_fluid:>9.3f} | {t_ibu * 1e3:.1f}, {t_ibu / t_fluid:.3f} | "
               f"{t_ib_old * 1e3:.1f}, {t_ib_old / t_fluid:.3f} | {t_mo * 1e3:.1f} / {t_mn * 1e3:.1f}")
     for r in rows:
-        mcount, t_ib, t_zero, t_upd = r[0], r[3], r[10], r[11]
-        print(f"IB step at {mcount} markers: {t_ib * 1e3:.1f} ms = zeroing fx, fy, fz x3 "
-              f"{t_zero * 1e3:.1f} + marker updates x3 (stencils once) {t_upd * 1e3:.1f} + sweeps "
-              f"{(t_ib - t_zero - t_upd) * 1e3:.1f}")
+        mcount, t_ib, t_zero, t_upd, t_apply, t_add, t_ibd = r[0], r[3], r[10], r[11], r[12], r[13], r[14]
+        print(f"IB step at {mcount} markers: {t_ib * 1e3:.1f} ms = sparse apply x3 {t_apply * 1e3:.1f} "
+              f"+ marker updates x3 (stencils once) {t_upd * 1e3:.1f} + sweeps "
+              f"{(t_ib - t_apply - t_upd) * 1e3:.1f}; dense path {t_ibd * 1e3:.1f} ms, of which zeroing "
+              f"fx, fy, fz x3 {t_zero * 1e3:.1f} and the full add x3 {t_add * 1e3:.1f}")
     print(f"load average at start / end: {load0[0]:.2f} / {load1[0]:.2f} (1 min), {os.cpu_count()} CPUs")
 
 
