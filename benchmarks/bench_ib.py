@@ -10,8 +10,9 @@ the same run (best of ``--repeats``):
   ``apply_sparse`` that adds ``adt f`` at the stencil points and clears them);
 - IB dense: the same with the fluid's dense path (``ib.sparse = False``: the force arrays zeroed,
   the forcing, ``add_scaled`` of the full arrays; the same velocity bit for bit);
-- IB in fluid: a fluid step with the IB attached (new stencils every step) minus the fluid step, for
-  the sparse and the dense path (the end-to-end check of the two rows above);
+- IB in fluid (``--end-to-end``): a fluid step with the IB attached (new stencils every step) minus
+  the fluid step, for the sparse and the dense path, timed in turn (the end-to-end check of the two
+  rows above; a difference of two ~0.5-1 s steps, so only meaningful on a quiet machine);
 - IB unfused: the dense IB step through the former interpolate / direct_forcing / spread sequence on
   the (M, 27, 3) indices (``ImmersedBoundary._fused = False``; the same forces bit for bit);
 - IB parts: the sparse apply (three substeps), the three marker updates (stencils once), and the
@@ -140,6 +141,9 @@ def main() -> None:
     ap.add_argument("--markers", type=int, nargs="+", default=[10_000, 50_000], choices=sorted(BODIES))
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--end-to-end", action="store_true",
+                    help="also time fluid steps with the IB attached (sparse, dense) in turn with the fluid "
+                    "step (noisy on a loaded machine)")
     ap.add_argument("--explicit-repeats", type=int, default=1, help="repeats of the (slow) Verlet advance")
     ap.add_argument("--structure-accuracy", type=int, default=0, metavar="STEPS",
                     help="only compare the implicit structure with Verlet over STEPS fluid steps")
@@ -202,9 +206,6 @@ def main() -> None:
                 else:
                     FK.add_scaled(work["u"], work["v"], work["w"], f[0], f[1], f[2], adt, n, n, n)
 
-        fluid_ib = make_fluid()
-        fluid_ib.add_forcing(ib)
-        fluid_ib.add_post_step(lambda fl, step, t, dts, mk=ib.markers: mk._X_last.fill(np.nan))
         mk = ib.markers
         ev = LoadEvaluator(box, mk.n, sides=(1, -1))
         # the baseline again, next to this row's timings (the shared machine's load drifts)
@@ -239,17 +240,29 @@ def main() -> None:
         t_zero = best_of(lambda f=f: [a.fill(0.0) for _ in range(3) for a in f], args.repeats)
         t_add = best_of(lambda f=f, w=work: [FK.add_scaled(w["u"], w["v"], w["w"], f[0], f[1], f[2], 0.0,
                                                            n, n, n) for _ in range(3)], args.repeats)
-        # end to end: fluid steps with the IB attached (new stencils every step, as if the structure
-        # moved), sparse and dense path, in turn with the fluid step without bodies
-        for sparse in (False, True):
-            ib.sparse = sparse
-            fluid_ib.advance(steps=1, dt=dt)
-        t_e2e = best_of_alternating([lambda: fluid.advance(steps=1, dt=dt),
-                                     lambda fl=fluid_ib: fl.advance(steps=1, dt=dt),
-                                     lambda fl=fluid_ib: fl.advance(steps=1, dt=dt)], args.repeats,
-                                    lambda i, ib=ib: setattr(ib, "sparse", i != 2))
-        t_fl.append(t_e2e[0])
-        t_in = {True: t_e2e[1] - t_e2e[0], False: t_e2e[2] - t_e2e[0]}  # minus the fluid step in turn
+        t_in = {True: math.nan, False: math.nan}
+        if args.end_to_end:
+            # fluid steps with the IB attached (new stencils every step, as if the structure moved),
+            # sparse and dense, in turn with the fluid step without bodies; an untimed sparse step
+            # before the timed one (after a dense step the sparse path has to zero f once)
+            fluid_ib = make_fluid()
+            fluid_ib.add_forcing(ib)
+            fluid_ib.add_post_step(lambda fl, step, t, dts, mk=ib.markers: mk._X_last.fill(np.nan))
+
+            def e2e_setup(i, ib=ib, fl=fluid_ib) -> None:
+                ib.sparse = i != 2
+                if i == 1:
+                    fl.advance(steps=1, dt=dt)
+
+            for sparse in (False, True):
+                ib.sparse = sparse
+                fluid_ib.advance(steps=1, dt=dt)
+            t_e2e = best_of_alternating([lambda: fluid.advance(steps=1, dt=dt),
+                                         lambda fl=fluid_ib: fl.advance(steps=1, dt=dt),
+                                         lambda fl=fluid_ib: fl.advance(steps=1, dt=dt)], args.repeats,
+                                        e2e_setup)
+            t_fl.append(t_e2e[0])
+            t_in = {True: t_e2e[1] - t_e2e[0], False: t_e2e[2] - t_e2e[0]}  # minus the fluid step in turn
         ib.sparse = True
 
         def updates(mk=ib.markers) -> None:
@@ -332,8 +345,8 @@ def main() -> None:
               f"{t_imp_best / t_fluid:>6.3f} "
               f"{(t_ib + t_imp) / t_fluid:>10.3f} {(t_ib + t_imp_best) / t_fluid:>6.3f}")
     print("(IB: sparse path, as the fluid now runs it; dense: the zeroing + forcing + full add; in fl: fluid "
-          "step with the IB minus the fluid step, timed in turn; impl: mean of the consecutive implicit "
-          "steps, best: the cheapest of them)")
+          "step with the IB minus the fluid step, timed in turn (--end-to-end); impl: mean of the "
+          "consecutive implicit steps, best: the cheapest of them)")
     for r in rows:
         print(f"implicit CG iterations per step and body at {r[0]} markers: {r[8]['implicit'][4]}")
     print(f"\n{'markers':>8} {'loads ms':>8} {'Verlet ms':>9} {'substeps':>8} | {'loads/fl':>8} "
