@@ -15,8 +15,9 @@ the same run (best of ``--repeats``):
   rows above; a difference of two ~0.5-1 s steps, so only meaningful on a quiet machine);
 - IB unfused: the dense IB step through the former interpolate / direct_forcing / spread sequence on
   the (M, 27, 3) indices (``ImmersedBoundary._fused = False``; the same forces bit for bit);
-- IB parts: the sparse apply (three substeps), the three marker updates (stencils once), and the
-  rest (the sweeps' gathers and spreads); the dense path's zeroing and full add for comparison;
+- IB parts: the sparse apply (three substeps), the build of its distinct points (once per stencil
+  update), the three marker updates (stencils once), and the rest (the sweeps' gathers and
+  spreads); the dense path's zeroing and full add for comparison;
 - IB before: the same unfused IB step with the former kernels (``tests/solver/ib/mls_reference.py``: generic
   Cholesky MLS weights, interpolation and spreading reading all 81 indices) swapped in;
 - MLS: the stencils of one field for all markers, closed-form kernel against the former one;
@@ -237,6 +238,12 @@ def main() -> None:
                 ib.apply_sparse(stage, work["u"], work["v"], work["w"], dt / 3)
 
         t_apply = best_of(apply3, args.repeats)
+
+        def build_points(mk=ib.markers) -> None:  # once per stencil update, in the first apply
+            mk._points_stale = True
+            mk.points("u")
+
+        t_points = best_of(build_points, args.repeats)
         t_zero = best_of(lambda f=f: [a.fill(0.0) for _ in range(3) for a in f], args.repeats)
         t_add = best_of(lambda f=f, w=work: [FK.add_scaled(w["u"], w["v"], w["w"], f[0], f[1], f[2], 0.0,
                                                            n, n, n) for _ in range(3)], args.repeats)
@@ -329,7 +336,7 @@ def main() -> None:
         t_fl.append(best_of(lambda: fluid.advance(steps=1, dt=dt), args.repeats))
         nodes = sum(net.mesh.n_nodes for net in nets["implicit"])
         rows.append((mk.n, nodes, min(t_fl), t_ib, t_ib_old, t_mls_old, t_mls, t_load, res, t_ib_unfused,
-                     t_zero, t_upd, t_apply, t_add, t_ib_dense, t_in))
+                     t_zero, t_upd, t_apply, t_add, t_ib_dense, t_in, t_points))
     load1 = os.getloadavg()
     print(f"\n{'markers':>8} {'nodes':>7} {'fluid ms':>8} {'IB ms':>7} {'dense':>7} {'in fl':>7} "
           f"{'dense':>7} {'impl ms':>8} {'best':>7} {'CG it':>6} | {'IB/fl':>6} {'dense':>6} {'in fl':>6} "
@@ -358,9 +365,11 @@ def main() -> None:
               f"{t_ib_old * 1e3:.1f}, {t_ib_old / t_fluid:.3f} | {t_mo * 1e3:.1f} / {t_mn * 1e3:.1f}")
     for r in rows:
         mcount, t_ib, t_zero, t_upd, t_apply, t_add, t_ibd = r[0], r[3], r[10], r[11], r[12], r[13], r[14]
+        t_pts = r[16]
         print(f"IB step at {mcount} markers: {t_ib * 1e3:.1f} ms = sparse apply x3 {t_apply * 1e3:.1f} "
-              f"+ marker updates x3 (stencils once) {t_upd * 1e3:.1f} + sweeps "
-              f"{(t_ib - t_apply - t_upd) * 1e3:.1f}; dense path {t_ibd * 1e3:.1f} ms, of which zeroing "
+              f"+ its points once {t_pts * 1e3:.1f} + marker updates x3 (stencils once) {t_upd * 1e3:.1f} "
+              f"+ sweeps {(t_ib - t_apply - t_pts - t_upd) * 1e3:.1f}; dense path {t_ibd * 1e3:.1f} ms, of "
+              f"which zeroing "
               f"fx, fy, fz x3 {t_zero * 1e3:.1f} and the full add x3 {t_add * 1e3:.1f}")
     print(f"load average at start / end: {load0[0]:.2f} / {load1[0]:.2f} (1 min), {os.cpu_count()} CPUs")
 
