@@ -103,8 +103,8 @@ def refine_table(rows_by_re, title):
             lines.append(f"| {re:g} | {r['n']:g} | {'x'.join(map(str, r['cells']))} | {r['steps']} "
                          f"| {r['wall_s']:.0f} | {r['cd']:.4f} | {100 * (r['cd'] / sn - 1):+.1f} % "
                          f"| {100 * (r['cd'] / cgw - 1):+.1f} % |")
-    lines += ["", "| Re | SN | CGW | observed order | C_D extrapolated (observed p) | vs SN | vs CGW "
-              "| C_D extrapolated (p = 1, two finest) | vs SN | vs CGW |",
+    lines += ["", "| Re | SN | CGW | observed order (three finest) | C_D extrapolated (observed p) "
+              "| vs SN | vs CGW | C_D extrapolated (p = 1, two finest) | vs SN | vs CGW |",
               "|---|---|---|---|---|---|---|---|---|---|"]
     for re, rows in rows_by_re.items():
         if len(rows) < 2:
@@ -112,16 +112,40 @@ def refine_table(rows_by_re, title):
         sn, cgw = schiller_naumann(re), clift_grace_weber(re)
         h = [1.0 / r["n"] for r in rows]
         c = [r["cd"] for r in rows]
-        p = observed_order(h, c) if len(rows) >= 3 else None
+        p = observed_order(h[-3:], c[-3:]) if len(rows) >= 3 else None  # the three finest
         e1 = richardson(h, c, 1.0)
         if p is not None:
             ep = richardson(h, c, p)
             obs = f"{p:.2f} | {ep:.4f} | {100 * (ep / sn - 1):+.1f} % | {100 * (ep / cgw - 1):+.1f} %"
+        elif len(rows) >= 3:
+            d1, d2 = c[-3] - c[-2], c[-2] - c[-1]
+            why = ("monotone, increments not shrinking" if d1 * d2 > 0 else "not monotone")
+            obs = f"{why} | - | - | -"
         else:
-            obs = "not monotone | - | - | -" if len(rows) >= 3 else "- | - | - | -"
+            obs = "- | - | - | -"
         lines.append(f"| {re:g} | {sn:.4f} | {cgw:.4f} | {obs} | {e1:.4f} | {100 * (e1 / sn - 1):+.1f} % "
                      f"| {100 * (e1 / cgw - 1):+.1f} % |")
     return lines
+
+
+def bracket_table(cal, uncal):
+    """The two schemes side by side: the gap between them per level, and their p = 1 limits."""
+    lines = ["**Both schemes (retraction 0.5 and 0 cells): gap per level and limits**", "",
+             "| Re | D/h | C_D retraction 0.5 | C_D retraction 0 | gap / CGW |", "|---|---|---|---|---|"]
+    limits = []
+    for re in cal:
+        cgw = clift_grace_weber(re)
+        by_n = {r["n"]: r["cd"] for r in uncal.get(re, [])}
+        both = [(r["n"], r["cd"], by_n[r["n"]]) for r in cal[re] if r["n"] in by_n]
+        for n, c1, c0 in both:
+            lines.append(f"| {re:g} | {n:g} | {c1:.4f} | {c0:.4f} | {100 * (c0 - c1) / cgw:.1f} % |")
+        if len(both) >= 2:
+            h = [1.0 / b[0] for b in both]
+            e1, e0 = richardson(h, [b[1] for b in both], 1.0), richardson(h, [b[2] for b in both], 1.0)
+            limits.append(f"| {re:g} | {e1:.4f} | {e0:.4f} | {100 * (e0 / e1 - 1):+.1f} % "
+                          f"| {100 * (e1 / cgw - 1):+.1f} % / {100 * (e0 / cgw - 1):+.1f} % |")
+    return lines + ["", "| Re | limit p = 1, retraction 0.5 | limit p = 1, retraction 0 | difference "
+                        "| vs CGW (0.5 / 0) |", "|---|---|---|---|---|"] + limits
 
 
 def box_table(rows_by_re):
@@ -158,14 +182,18 @@ def main() -> None:
            f" {when})."
            " SN = Schiller-Naumann, CGW ="
            " Clift-Grace-Weber (1978) Table 5.2.", ""]
+    refined = {}
     for s in series:
         if s in ("refine", "refine0"):
             retraction = 0.5 if s == "refine" else 0.0
             rows = {re: [r for n in levels if (r := run_one(re, n, BOX, CENTRE, retraction, cache,
                                                             args.cache, args.cached_only))]
                     for re in args.re}
+            refined[s] = rows
             out += refine_table(rows, f"Refinement, box {'x'.join(f'{b:g}' for b in BOX)} D, "
                                       f"retraction {retraction:g} cells") + [""]
+            if len(refined) == 2:
+                out += bracket_table(refined["refine"], refined["refine0"]) + [""]
         else:
             rows = {re: [r for b, c in BOXES
                          if (r := run_one(re, 5.0, b, c, 0.5, cache, args.cache, args.cached_only))]
