@@ -50,7 +50,8 @@ annulus plane and the regurgitant fraction, EOA by continuity, the loop's LV and
 at the first step after peak flow (:class:`solver.ib.LoadEvaluator` on the cusps' faces), per-cusp free-edge
 displacement, node speeds and edge strains. Blow-up: non-finite nodes or fluid (``SolverDiverged`` from the
 IB or the fluid), an edge strain above ``MAX_EDGE_STRAIN`` or nodes leaving the box (``cause="stiffness"``);
-non-finite metrics raise ``SolverDiverged(cause="nan")``.
+non-finite metrics raise ``SolverDiverged(cause="nan")``. A SolverDiverged raised during the run carries
+what was recorded until then in ``e.partial`` (``"timeseries"``, ``"goa"``).
 """
 
 from __future__ import annotations
@@ -387,18 +388,25 @@ def run_network_valve(case: Case, h_mm: float = 2.5, progress: ProgressFn | None
     n_chunks = chunks
     n_fixed = None if dt_s is None else max(1, int(math.ceil(duration / dt_s)))
     done = 0
-    for c in range(n_chunks):
-        if should_cancel is not None and should_cancel():
-            raise Cancelled("network-valve run cancelled")
-        if n_fixed is not None:
-            n_c = (n_fixed * (c + 1)) // n_chunks - done
-            if n_c > 0:
-                fluid.advance(steps=n_c, dt=dt_s, energy_reference=e_ref)
-            done += n_c
-        else:
-            fluid.advance(duration=duration / n_chunks, energy_reference=e_ref)
-        if progress is not None:
-            progress((c + 1) / n_chunks, "network_valve")
+    try:
+        for c in range(n_chunks):
+            if should_cancel is not None and should_cancel():
+                raise Cancelled("network-valve run cancelled")
+            if n_fixed is not None:
+                n_c = (n_fixed * (c + 1)) // n_chunks - done
+                if n_c > 0:
+                    fluid.advance(steps=n_c, dt=dt_s, energy_reference=e_ref)
+                done += n_c
+            else:
+                fluid.advance(duration=duration / n_chunks, energy_reference=e_ref)
+            if progress is not None:
+                progress((c + 1) / n_chunks, "network_valve")
+    except SolverDiverged as e:
+        # what was recorded up to the failure, for the diagnosis (e.partial["timeseries"], ["goa"])
+        n_ok = min(len(v) for v in rec.values())
+        e.partial = {"timeseries": {k: np.asarray(v[:n_ok]) for k, v in rec.items()},  # type: ignore[attr-defined]
+                     "goa": {k: np.asarray(v) for k, v in goa_rec.items()}}
+        raise
     goa_now(fluid.time_s)
     if not peak:
         sample(fluid, fluid.step_count - 1, fluid.time_s, fluid.dt_s)

@@ -2,7 +2,7 @@
 
 The first 30 ms from 5 ms before the 0D opening, with the coaptation gap at one cell (at the paper's
 0.4 mm = 0.16 cells the three free edges move with one interpolated velocity and stay together:
-docs/validation-valve-network.md). About 10 s with a warm Numba cache.
+docs/validation-valve-network.md). 7 tests in 28 s with a warm Numba cache while a benchmark ran beside them.
 """
 
 from __future__ import annotations
@@ -79,6 +79,19 @@ def test_too_large_a_fixed_step_fails_clearly(normal):
         run_network_valve(case, H, window_s=(t0, t0 + WINDOW), zeroD=z, coaptation_gap_mm=H, dt_s=dt)
     assert e.value.cause in ("cfl", "nan", "energy", "stiffness")
     assert e.value.step is not None and e.value.step < 200
+
+
+def test_paper_gap_cusps_move_as_one_dome(normal):
+    """The measured limitation (docs/validation-valve-network.md): with the paper's 0.4 mm coaptation gap
+    (0.16 cells) the free edges move together, so forward flow pushes the closed cusps downstream without
+    opening them. If this fails, the coaptation is resolved: rerun the benchmark and update the doc."""
+    case, z, t0, r1 = normal
+    r = run_network_valve(case, H, window_s=(t0, t0 + WINDOW), zeroD=z)
+    g, ts = r["goa"], r["timeseries"]
+    for k in range(3):
+        assert ts[f"free_edge_dz_mm_{k}"][-1] > 0.05, k  # pushed downstream (measured 0.10 mm) ...
+    assert g["goa_cm2"][-1] < 1.02 * g["goa_cm2"][0]  # ... but not open (measured 0.97x; gap 1 cell 1.24x)
+    assert g["goa_cm2"][-1] < 0.25 * r1["goa"]["goa_cm2"][-1]
 
 
 def test_bad_input():
