@@ -22,6 +22,8 @@ import math
 import numpy as np
 from numba import njit
 
+from solver.structure.linear import apply_lu
+
 
 @njit(cache=True, inline="always")
 def edge_energy(eps, c, a):
@@ -372,25 +374,57 @@ def stiffness_product(p, out, edges, ek, ed, hinges, hg, hk, gv, kvc):
 
 
 @njit(cache=True)
-def _pcg(b, sol, mcoef, kcoef, mass, inv_mass, pinv, r, z, p, q, tol, maxit, edges, ek, ed, hinges, hg, hk,
-         gv, kvc):
-    """CG for ``(mcoef M + kcoef K) sol = b`` on the free nodes (sol from 0), preconditioned by the
-    inverse 3 x 3 node blocks ``pinv`` (:func:`_invert_blocks`); stops when ``r . P r <= tol^2 b . P b``.
-    Returns the iteration count."""
+def _precondition(r, z, inv_mass, pinv, lu):
+    """``z = P r``: the inverse 3 x 3 node blocks ``pinv`` if ``lu[0]`` is empty, else the sparse LU
+    factors ``lu`` of an assembled ``J`` (:func:`solver.structure.linear.apply_lu`); 0 on clamped nodes."""
+    if lu[0].shape[0] == 0:
+        for i in range(r.shape[0]):
+            _apply_block(pinv, r, z, i)
+        return
+    apply_lu(r, z, lu[0], lu[1], lu[2], lu[3], lu[4], lu[5], lu[6])
+    for i in range(r.shape[0]):
+        if inv_mass[i] <= 0.0:
+            for k in range(3):
+                z[i, k] = 0.0
+
+
+@njit(cache=True)
+def _jacobi_norm(r, pinv):
+    """``r . D^-1 r`` with ``D^-1`` the inverse node blocks ``pinv`` (the block-Jacobi norm)."""
+    s = 0.0
+    for i in range(r.shape[0]):
+        r0, r1, r2 = r[i, 0], r[i, 1], r[i, 2]
+        s += (r0 * (pinv[i, 0] * r0 + pinv[i, 3] * r1 + pinv[i, 5] * r2)
+              + r1 * (pinv[i, 3] * r0 + pinv[i, 1] * r1 + pinv[i, 4] * r2)
+              + r2 * (pinv[i, 5] * r0 + pinv[i, 4] * r1 + pinv[i, 2] * r2))
+    return s
+
+
+@njit(cache=True)
+def _pcg(b, sol, mcoef, kcoef, mass, inv_mass, pinv, lu, r, z, p, q, tol, maxit, edges, ek, ed, hinges, hg,
+         hk, gv, kvc):
+    """CG for ``(mcoef M + kcoef K) sol = b`` on the free nodes (sol from 0), preconditioned by
+    :func:`_precondition` (block Jacobi, or the LU factors ``lu`` of a lagged assembled system);
+    stops when ``r . D^-1 r <= tol^2 b . D^-1 b`` in the block-Jacobi norm (``D^-1 = pinv``) whatever
+    the preconditioner, so both stop on the same test (with the LU factors the test comes before the
+    next preconditioner application, which a converged step then skips). Returns the iteration count."""
     n = b.shape[0]
+    factors = lu[0].shape[0] > 0
     rz = 0.0
     for i in range(n):
         free = inv_mass[i] > 0.0
         for k in range(3):
             sol[i, k] = 0.0
             r[i, k] = b[i, k] if free else 0.0
-        _apply_block(pinv, r, z, i)
+    _precondition(r, z, inv_mass, pinv, lu)
+    for i in range(n):
         for k in range(3):
             p[i, k] = z[i, k]
             rz += r[i, k] * z[i, k]
-    if not rz > 0.0:
+    rj = _jacobi_norm(r, pinv) if factors else rz
+    if not (rz > 0.0 and rj > 0.0):
         return 0
-    stop = tol * tol * rz
+    stop = tol * tol * rj
     it = 0
     while it < maxit:
         it += 1
@@ -402,15 +436,18 @@ def _pcg(b, sol, mcoef, kcoef, mass, inv_mass, pinv, r, z, p, q, tol, maxit, edg
                 q[i, k] = (mcoef * mass[i] * p[i, k] + kcoef * q[i, k]) if free else 0.0
                 pq += p[i, k] * q[i, k]
         alpha = rz / pq
-        rz_new = 0.0
         for i in range(n):
             for k in range(3):
                 sol[i, k] += alpha * p[i, k]
                 r[i, k] -= alpha * q[i, k]
-            _apply_block(pinv, r, z, i)
+        if factors and _jacobi_norm(r, pinv) <= stop:
+            break
+        _precondition(r, z, inv_mass, pinv, lu)
+        rz_new = 0.0
+        for i in range(n):
             for k in range(3):
                 rz_new += r[i, k] * z[i, k]
-        if rz_new <= stop:
+        if not factors and rz_new <= stop:
             break
         beta = rz_new / rz
         rz = rz_new
@@ -423,7 +460,7 @@ def _pcg(b, sol, mcoef, kcoef, mass, inv_mass, pinv, r, z, p, q, tol, maxit, edg
 @njit(cache=True)
 def implicit_step(x, v, acc1, f, f_ext, mass, inv_mass, damping, dt, b0, b1, g0, g1, newton_iterations,
                   newton_tol, cg_tol, cg_max, edges, l0, c, a, hinges, theta0, kb, faces, kv, v0, work, blk,
-                  pinv, ek, ed, hg, hk, gv, stats):
+                  pinv, ek, ed, hg, hk, gv, stats, lu):
     """One implicit step of ``m x'' = F_int(x) + F_ext - damping m x'`` (F_ext constant over the step).
 
     ``x_1 = x_0 + dt v_0 + dt^2 (b0 a_0 + b1 a_1)``, ``v_1 = v_0 + dt (g0 a_0 + g1 a_1)``: backward Euler
@@ -434,7 +471,9 @@ def implicit_step(x, v, acc1, f, f_ext, mass, inv_mass, damping, dt, b0, b1, g0,
     every step, and extrapolating it would overshoot by ``(omega dt)^2``); residual
     ``R(D) = b1 dt^2 (M a_1 + damping M v_1 - F_int(x_0 + D) - F_ext)``, Newton with the projected
     tangent of :func:`tangent_stiffness`, ``J = (1 + damping g1 dt) M + b1 dt^2 K``, solved matrix-free
-    by CG preconditioned with J's inverse 3 x 3 node blocks (block Jacobi) to ``cg_tol`` (at most
+    by CG preconditioned with J's inverse 3 x 3 node blocks (block Jacobi), or with the sparse LU
+    factors ``lu`` of an assembled J of a former step if ``lu[0]`` is not empty
+    (:class:`solver.structure.linear.FactorisedPreconditioner`), to ``cg_tol`` (at most
     ``cg_max`` iterations). At most
     ``newton_iterations`` iterations; stops earlier once the preconditioned residual norm falls below
     ``newton_tol`` times the first one. ``f`` holds F_int(x_0) on entry and F_int(x_1) on exit.
@@ -485,8 +524,8 @@ def implicit_step(x, v, acc1, f, f_ext, mass, inv_mass, damping, dt, b0, b1, g0,
         elif norm <= newton_tol * newton_tol * first:
             it -= 1
             break
-        total_cg += _pcg(res, step, mcoef, bdt2, mass, inv_mass, pinv, r, z, p, q, cg_tol, cg_max, edges, ek,
-                         ed, hinges, hg, hk, gv, kvc)
+        total_cg += _pcg(res, step, mcoef, bdt2, mass, inv_mass, pinv, lu, r, z, p, q, cg_tol, cg_max, edges,
+                         ek, ed, hinges, hg, hk, gv, kvc)
         for i in range(n):
             for k in range(3):
                 dl[i, k] += step[i, k]

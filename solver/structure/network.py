@@ -15,8 +15,10 @@ with ``E`` the sum of Fung edge springs, dihedral bending and an optional global
 - ``"implicit"`` (backward Euler, first order, dissipates the unresolved stiff modes) or
   ``"trapezoidal"`` (Newmark average acceleration, second order, no numerical damping): one step per
   :meth:`SpringNetwork.advance` call whatever ``dt``, Newton on ``x_1`` with the positive-projected
-  tangent stiffness, each linear system ``(1 + c g dt) M + b dt^2 K`` solved matrix-free by
-  block-Jacobi preconditioned CG (:func:`solver.structure.kernels.implicit_step`).
+  tangent stiffness, each linear system ``(1 + c g dt) M + b dt^2 K`` solved matrix-free by CG
+  (:func:`solver.structure.kernels.implicit_step`), preconditioned by its 3 x 3 node blocks
+  (``linear_solver="cg"``) or by the sparse LU factors of the assembled system of a former step
+  (``linear_solver="factorised"``, :mod:`solver.structure.linear`).
 """
 
 from __future__ import annotations
@@ -27,12 +29,17 @@ import numpy as np
 
 from solver.errors import InputError, SolverDiverged
 from solver.structure import kernels as K
+from solver.structure.linear import FactorisedPreconditioner
 from solver.structure.material import POISSON_RATIO_NETWORK, MembraneMaterial
 from solver.structure.mesh import TriangleMesh, enclosed_volume, face_geometry
 
 #: (b0, b1, g0, g1) of ``x_1 = x_0 + dt v_0 + dt^2 (b0 a_0 + b1 a_1)``, ``v_1 = v_0 + dt (g0 a_0 + g1 a_1)``
 INTEGRATORS = {"verlet": (0.0, 0.0, 0.0, 0.0), "implicit": (0.0, 1.0, 0.0, 1.0),
                "trapezoidal": (0.25, 0.25, 0.5, 0.5)}
+#: preconditioners of the implicit integrators' CG (``SpringNetwork(linear_solver=...)``)
+LINEAR_SOLVERS = ("cg", "factorised")
+_NO_FACTORS = (np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0, np.float32), np.zeros(0),
+               np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
 
 
 class SpringNetwork:
@@ -57,15 +64,23 @@ class SpringNetwork:
         Defaults (1e-3, 500) are what a fluid step needs: on a leaflet-like sphere (E = 2 MPa, 0.2 mm
         edges) at a 0.22 ms step, ~130 CG iterations, positions within 1 % of a converged backward
         Euler solve; 20 iterations there are unstable, 50 give 17 % errors.
+    linear_solver : preconditioner of that CG: ``"cg"`` (the default: inverse 3 x 3 node blocks) or
+        ``"factorised"`` (the sparse LU factors of the assembled system, volume term left out, of a
+        former step; refactorised before the next step when a step needed more than
+        ``refactor_iterations`` CG iterations per Newton iteration, or when dt or the integrator
+        changed). The CG and its tolerance are the same (on the current system); only the
+        preconditioner differs. Factorising costs seconds and its factors tens of MB at 10k nodes (fill
+        of a sparse LU on a surface mesh): measured in ``docs/performance-ib.md``.
 
-    After an implicit ``advance``: ``last_newton_iterations``, ``last_linear_iterations`` (CG total).
+    After an implicit ``advance``: ``last_newton_iterations``, ``last_linear_iterations`` (CG total),
+    ``factorisations`` (``"factorised"``: how many so far).
     """
 
     def __init__(self, mesh: TriangleMesh, material: MembraneMaterial, thickness_m: float | np.ndarray,
                  fibre_direction: np.ndarray | None = None, clamped: np.ndarray | None = None,
                  volume_modulus_Pa: float = 0.0, stiffness_factor: float = 1.0, integrator: str = "verlet",
                  newton_iterations: int = 1, newton_tolerance: float = 1e-6, linear_tolerance: float = 1e-3,
-                 max_linear_iterations: int = 500):
+                 max_linear_iterations: int = 500, linear_solver: str = "cg", refactor_iterations: int = 10):
         self.mesh = mesh
         self.material = material
         n, nf = mesh.n_nodes, mesh.n_faces
@@ -88,6 +103,15 @@ class SpringNetwork:
         self.newton_tolerance = float(newton_tolerance)
         self.linear_tolerance = float(linear_tolerance)
         self.max_linear_iterations = int(max_linear_iterations)
+        if linear_solver not in LINEAR_SOLVERS:
+            raise InputError(f"linear_solver must be one of {LINEAR_SOLVERS}, got {linear_solver!r}.",
+                             field="linear_solver")
+        if not 1 <= refactor_iterations <= 100000:
+            raise InputError("refactor_iterations must be in 1..100000.", field="refactor_iterations")
+        self.linear_solver = linear_solver
+        self.refactor_iterations = int(refactor_iterations)
+        self._factors: FactorisedPreconditioner | None = None
+        self._refactor = True
         self.thickness_m = h
         x0 = mesh.nodes
         faces, edges, hinges = mesh.faces, mesh.edges, mesh.hinges
@@ -230,21 +254,41 @@ class SpringNetwork:
                                    np.zeros((ne, 3)), np.zeros((nh, 4, 3)), np.zeros(nh), np.zeros((n, 3)))
         work, blk, pinv, ek, ed, hg, hk, gv = self._implicit_work
         b0, b1, g0, g1 = INTEGRATORS[self.integrator]
+        lu = _NO_FACTORS
+        if self.linear_solver == "factorised":
+            key = (1.0 + self.damping_per_s * g1 * dt, b1 * dt * dt)
+            if self._factors is None:
+                self._factors = FactorisedPreconditioner(m.n_nodes, m.edges, m.hinges)
+            if self._refactor or not np.allclose(self._factors.key, key, rtol=1e-9, atol=0.0):
+                # the tangent at the current positions (the step's own is not known yet)
+                K.tangent_stiffness(self.x, m.edges, self._l0, self._c, self._a, m.hinges, self._theta0,
+                                    self._kb, m.faces, self._kv, self._v0, ek, ed, hg, hk, gv, blk)
+                self._factors.factorise(*key, m.edges, ek, ed, m.hinges, hk, hg, self.mass_kg, self._inv_mass)
+                self._refactor = False
+            lu = self._factors.arrays
         self.energy_J = K.implicit_step(self.x, self.v, self.a, self.f, self.f_ext, self.mass_kg,
                                         self._inv_mass, self.damping_per_s, dt, b0, b1, g0, g1,
                                         self.newton_iterations,
                                         self.newton_tolerance, self.linear_tolerance,
                                         self.max_linear_iterations, m.edges, self._l0, self._c, self._a,
                                         m.hinges, self._theta0, self._kb, m.faces, self._kv, self._v0, work,
-                                        blk, pinv, ek, ed, hg, hk, gv, self._stats)
+                                        blk, pinv, ek, ed, hg, hk, gv, self._stats, lu)
         self.last_newton_iterations = int(self._stats[0])
         self.last_linear_iterations = int(self._stats[1])
+        if self.linear_solver == "factorised" and (
+                self.last_linear_iterations > self.refactor_iterations * max(self.last_newton_iterations, 1)):
+            self._refactor = True  # the factors are too far from the current system: redo them next step
         self.time_s += dt
         self.substeps_taken += 1
         if not (math.isfinite(self.energy_J) and np.isfinite(self.v).all()):
             raise SolverDiverged(f"Structure positions are not finite at t = {self.time_s:.6g} s.",
                                  time_s=self.time_s, cause="nan")
         return 1
+
+    @property
+    def factorisations(self) -> int:
+        """Sparse factorisations of the implicit system so far (``linear_solver="factorised"``)."""
+        return 0 if self._factors is None else self._factors.factorisations
 
     def set_positions(self, x: np.ndarray, v: np.ndarray | None = None) -> None:
         """Overwrite positions (e.g. prescribed motion of clamped nodes) and recompute the forces."""
