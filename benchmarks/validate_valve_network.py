@@ -68,16 +68,35 @@ def _summary(r: dict[str, Any]) -> dict[str, Any]:
     t_rev = float(t[rev[0]]) if rev.size else math.nan
     dp = ts["p_lv_mmHg"] - ts["p_ao_mmHg"]
     last = t >= t[-1] - 0.02
-    snaps = []
-    for tt in np.arange(g["t_s"][0], g["t_s"][-1] + 1e-9, SNAP_EVERY_S):
-        j = int(np.argmin(np.abs(g["t_s"] - tt)))
-        k = int(np.argmin(np.abs(t - g["t_s"][j])))
-        snaps.append([float(g["t_s"][j]), float(g["goa_cm2"][j]), float(q[k]), float(dp[k])])
+    snaps = _snapshots(ts, g)
     return {"metrics": r["metrics"], "info": {k: v for k, v in r["info"].items() if k != "leaflets"},
             "t_reverse_s": t_rev, "goa_at_reverse_cm2": (float(np.interp(t_rev, g["t_s"], g["goa_cm2"]))
                                                          if rev.size else math.nan),
             "q_last20ms_mL_per_s": float(q[last].mean()), "dp_last20ms_mmHg": float(dp[last].mean()),
             "snapshots": snaps}
+
+
+def _snapshots(ts: dict[str, np.ndarray], g: dict[str, np.ndarray]) -> list[list[float]]:
+    t, q = ts["t_s"], ts["Q_annulus_mL_per_s"]
+    dp = ts["p_lv_mmHg"] - ts["p_ao_mmHg"]
+    snaps = []
+    for tt in np.arange(g["t_s"][0], g["t_s"][-1] + 1e-9, SNAP_EVERY_S):
+        j = int(np.argmin(np.abs(g["t_s"] - tt)))
+        k = int(np.argmin(np.abs(t - g["t_s"][j])))
+        snaps.append([float(g["t_s"][j]), float(g["goa_cm2"][j]), float(q[k]), float(dp[k])])
+    return snaps
+
+
+def _partial(e: SolverDiverged) -> dict[str, Any]:
+    """What a failed run recorded until the failure (network_valve's ``e.partial``)."""
+    p = getattr(e, "partial", None)
+    if not p or len(p["timeseries"]["t_s"]) < 2 or len(p["goa"]["t_s"]) < 1:
+        return {}
+    ts, g = p["timeseries"], p["goa"]
+    q = ts["Q_annulus_mL_per_s"]
+    return {"snapshots": _snapshots(ts, g), "goa_max_cm2": float(g["goa_cm2"].max()),
+            "forward_mL": float(np.sum(np.maximum(q, 0.0) * ts["dt_s"])),
+            "strain_last": float(ts["edge_strain_max"][-1]), "dt_cap_last_s": float(ts["dt_cap_s"][-1])}
 
 
 def _jsonable(x: Any) -> Any:
@@ -100,6 +119,8 @@ def main() -> None:
     ap.add_argument("--factors", type=float, nargs="*", default=[1.0, 2.0, 3.0, 4.0, 6.0, 8.0])
     ap.add_argument("--stability-window", type=float, default=0.04)
     ap.add_argument("--runs", nargs="*", default=None, help="labels of RUNS to do (default all)")
+    ap.add_argument("--fine-h", type=float, default=1.25, help="a second grid (0: none) for --fine-runs")
+    ap.add_argument("--fine-runs", nargs="*", default=["normal"])
     ap.add_argument("--window", type=float, default=None, help="only the first WINDOW s of each full run")
     ap.add_argument("--cache", type=Path, default=None)
     ap.add_argument("--cached-only", action="store_true")
@@ -128,6 +149,7 @@ def main() -> None:
 
     t0 = time.time()
     labels = [r[0] for r in RUNS] if a.runs is None else a.runs
+    grids = [(a.h, labels)] + ([(a.fine_h, a.fine_runs)] if a.fine_h else [])
     if not a.cached_only:
         # 1. stable step
         est = None
@@ -152,42 +174,42 @@ def main() -> None:
             cache[key] = out
             print(key, out, flush=True)
             save()
-        # 2. + 3. full runs and the reduced-order baseline
-        for label, sev, gap, scale in RUNS:
-            if label not in labels:
+        # 2. + 3. full runs and the reduced-order baseline (at --h, and --fine-runs at --fine-h)
+        for h, lab, label, sev, gap, scale in [(hh, ll, *r) for hh, ll in grids for r in RUNS]:
+            if label not in lab:
                 continue
-            key = f"network h={a.h} {label} w={a.window}"
+            key = f"network h={h} {label} w={a.window}"
             if key not in cache:
                 case = Case(severity=sev)
                 w = None if a.window is None else (0.0, opening(sev) - 0.005 + a.window)
                 t1 = time.perf_counter()
                 try:
-                    r = run_network_valve(case, a.h, window_s=w, zeroD=zeroD(sev),
-                                          coaptation_gap_mm=_gap(gap, a.h),
+                    r = run_network_valve(case, h, window_s=w, zeroD=zeroD(sev),
+                                          coaptation_gap_mm=_gap(gap, h),
                                           material=MembraneMaterial().scaled(scale))
                     cache[key] = {"ok": True, **_summary(r)}
                 except SolverDiverged as e:
                     cache[key] = {"ok": False, "cause": e.cause, "step": e.step, "time_s": e.time_s,
-                                  "message": str(e)[:400]}
+                                  "message": str(e)[:400], **_partial(e)}
                 except Exception:  # noqa: BLE001 - recorded in the doc, not hidden
                     cache[key] = {"ok": False, "cause": "error", "message": traceback.format_exc()[-300:]}
                 cache[key]["wall_total_s"] = time.perf_counter() - t1
                 print(key, {k: v for k, v in cache[key].items() if k != "snapshots"}, flush=True)
                 save()
-            rkey = f"reduced h={a.h} {sev} w={a.window}"
+            rkey = f"reduced h={h} {sev} w={a.window}"
             if rkey not in cache:
                 case = Case(severity=sev)
                 opts = dict(SCENE_OPTIONS)
                 w = None if a.window is None else (0.0, opening(sev) - 0.005 + a.window)
                 t1 = time.perf_counter()
-                r = run_valve_in_root(case, a.h, window_s=w, zeroD=zeroD(sev), **opts)
+                r = run_valve_in_root(case, h, window_s=w, zeroD=zeroD(sev), **opts)
                 wall = time.perf_counter() - t1
                 sim_ms = 1e3 * (r["info"]["window_s"][1] - r["info"]["window_s"][0])
                 cache[rkey] = {"ok": True, "metrics": r["metrics"], "steps": r["info"]["steps"],
                                "wall_s": wall, "simulated_ms": sim_ms}
                 print(rkey, cache[rkey], flush=True)
                 save()
-    write_doc(cache, a, labels, time.time() - t0)
+    write_doc(cache, a, grids, time.time() - t0)
 
 
 def _f(x: Any, fmt: str = ".2f") -> str:
@@ -196,7 +218,7 @@ def _f(x: Any, fmt: str = ".2f") -> str:
     return format(x, fmt)
 
 
-def write_doc(cache: dict[str, Any], a: Any, labels: list[str], elapsed: float) -> None:
+def write_doc(cache: dict[str, Any], a: Any, grids: list[tuple[float, list[str]]], elapsed: float) -> None:
     load = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                          text=True).stdout.strip()
@@ -204,7 +226,8 @@ def write_doc(cache: dict[str, Any], a: Any, labels: list[str], elapsed: float) 
               else f"first {a.window} s")
     now = datetime.datetime.now(datetime.UTC)
     L = [BEGIN, "",
-         f"Generated by `benchmarks/validate_valve_network.py` (h = {a.h} mm, window {window}; at {rev}, "
+         f"Generated by `benchmarks/validate_valve_network.py` (h = {a.h} mm, and {a.fine_h} mm for "
+         f"{', '.join(a.fine_runs) or 'nothing'}; window {window}; at {rev}, "
          f"{now:%Y-%m-%d %H:%M} UTC, this invocation {elapsed:.0f} s (cached runs not re-run); `{load}`; one "
          "thread, the shared 2-core machine, other engineers' jobs running).",
          "", "### Stable step (normal valve, paper geometry and material, fixed fluid step)", "",
@@ -223,56 +246,70 @@ def write_doc(cache: dict[str, Any], a: Any, labels: list[str], elapsed: float) 
           "stiffness at the current strain (`DT_SAFETY`).", "",
           "### Full runs beside the reduced-order cusps (same process or cache, same cases)", "",
           "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    failed = []
-    for label, *_ in RUNS:
-        if label not in labels:
-            continue
-        v = cache.get(f"network h={a.h} {label} w={a.window}")
-        if v is None:
-            continue
-        if not v["ok"]:
-            failed.append(f"- {label}: {v.get('message')}")
-            L.append(f"| {label} | **no**: {v['cause']} at step {v.get('step')}, t = "
-                     f"{_f(v.get('time_s'), '.4f')} s | | {_f(v.get('wall_total_s'), '.0f')} |"
-                     + " |" * (len(cols) - 4))
-            continue
-        m, i = v["metrics"], v["info"]
-        row = [label, "yes", i["steps"], f"{i['wall_s']:.0f}", f"{i['wall_s_per_simulated_ms']:.3f}",
-               f"{1e6 * i['dt_cap_s']:.0f} / {1e6 * i['dt_cap_min_s']:.0f}", f"{m['goa_cm2']:.2f}",
-               f"{m['goa_over_annulus']:.2f}", _f(v["goa_at_reverse_cm2"]), f"{m['goa_end_cm2']:.2f}",
-               f"{m['jet_velocity_peak_m_per_s']:.2f}", f"{m['tpd_mean_mmHg']:.1f}",
-               f"{m['tpd_peak_mmHg']:.1f}", f"{m['forward_volume_mL']:.1f}", f"{m['backward_volume_mL']:.2f}",
-               f"{100 * m['regurgitant_fraction']:.1f} %", f"{v['q_last20ms_mL_per_s']:.1f}",
-               f"{v['dp_last20ms_mmHg']:.1f}", f"{m['p_lv_peak_mmHg']:.0f}", f"{m['edge_strain_max']:.3f}",
-               f"{m['free_edge_dz_max_mm']:.2f}", f"{m['clamped_node_motion_m']:.0e}"]
-        L.append("| " + " | ".join(str(c) for c in row) + " |")
-    for sev in dict.fromkeys(r[1] for r in RUNS if r[0] in labels):
-        v = cache.get(f"reduced h={a.h} {sev} w={a.window}")
-        if v is None:
-            continue
-        m = v["metrics"]
-        row = [f"{sev}, REDUCED-ORDER cusps (SCENE_OPTIONS)", "yes", v["steps"], f"{v['wall_s']:.0f}",
-               f"{v['wall_s'] / v['simulated_ms']:.3f}", "-", f"{m['goa_cm2']:.2f}",
-               f"{m['goa_over_annulus']:.2f}", "-", "-", f"{m['jet_velocity_peak_m_per_s']:.2f}",
-               f"{m['tpd_mean_mmHg']:.1f}", f"{m['tpd_peak_mmHg']:.1f}", f"{m['forward_volume_mL']:.1f}",
-               f"{m['backward_volume_mL']:.2f}", f"{100 * m['regurgitant_fraction']:.1f} %", "-", "-",
-               f"{m['p_lv_peak_mmHg']:.0f}", "-", "-", "-"]
-        L.append("| " + " | ".join(str(c) for c in row) + " |")
+    failed: list[str] = []
+    for h, labels in grids:
+        tag = "" if h == a.h else f" (h = {h} mm)"
+        for label, *_ in RUNS:
+            if label not in labels:
+                continue
+            v = cache.get(f"network h={h} {label} w={a.window}")
+            if v is None:
+                continue
+            if not v["ok"]:
+                part = (f" Until then: GOA max {v['goa_max_cm2']:.2f} cm^2, forward volume "
+                        f"{v['forward_mL']:.1f} mL, "
+                        f"max edge strain at the last step {v['strain_last']:.3f}, step cap "
+                        f"{1e6 * v['dt_cap_last_s']:.1f} us." if "goa_max_cm2" in v else "")
+                failed.append(f"- {label}{tag}: {v.get('message')}{part}")
+                L.append(f"| {label}{tag} | **no**: {v['cause']} at step {v.get('step')}, t = "
+                         f"{_f(v.get('time_s'), '.4f')} s | | {_f(v.get('wall_total_s'), '.0f')} |"
+                         + " |" * (len(cols) - 4))
+                continue
+            m, i = v["metrics"], v["info"]
+            row = [f"{label}{tag}", "yes", i["steps"], f"{i['wall_s']:.0f}",
+                   f"{i['wall_s_per_simulated_ms']:.3f}",
+                   f"{1e6 * i['dt_cap_s']:.0f} / {1e6 * i['dt_cap_min_s']:.0f}", f"{m['goa_cm2']:.2f}",
+                   f"{m['goa_over_annulus']:.2f}", _f(v["goa_at_reverse_cm2"]), f"{m['goa_end_cm2']:.2f}",
+                   f"{m['jet_velocity_peak_m_per_s']:.2f}", f"{m['tpd_mean_mmHg']:.1f}",
+                   f"{m['tpd_peak_mmHg']:.1f}", f"{m['forward_volume_mL']:.1f}",
+                   f"{m['backward_volume_mL']:.2f}", f"{100 * m['regurgitant_fraction']:.1f} %",
+                   f"{v['q_last20ms_mL_per_s']:.1f}", f"{v['dp_last20ms_mmHg']:.1f}",
+                   f"{m['p_lv_peak_mmHg']:.0f}", f"{m['edge_strain_max']:.3f}",
+                   f"{m['free_edge_dz_max_mm']:.2f}", f"{m['clamped_node_motion_m']:.0e}"]
+            L.append("| " + " | ".join(str(c) for c in row) + " |")
+        for sev in dict.fromkeys(r[1] for r in RUNS if r[0] in labels):
+            v = cache.get(f"reduced h={h} {sev} w={a.window}")
+            if v is None:
+                continue
+            m = v["metrics"]
+            row = [f"{sev}, REDUCED-ORDER cusps (SCENE_OPTIONS){tag}", "yes", v["steps"],
+                   f"{v['wall_s']:.0f}",
+                   f"{v['wall_s'] / v['simulated_ms']:.3f}", "-", f"{m['goa_cm2']:.2f}",
+                   f"{m['goa_over_annulus']:.2f}", "-", "-", f"{m['jet_velocity_peak_m_per_s']:.2f}",
+                   f"{m['tpd_mean_mmHg']:.1f}", f"{m['tpd_peak_mmHg']:.1f}", f"{m['forward_volume_mL']:.1f}",
+                   f"{m['backward_volume_mL']:.2f}", f"{100 * m['regurgitant_fraction']:.1f} %", "-", "-",
+                   f"{m['p_lv_peak_mmHg']:.0f}", "-", "-", "-"]
+            L.append("| " + " | ".join(str(c) for c in row) + " |")
     if failed:
         L += ["", "Failed runs (the SolverDiverged message):", ""] + failed
-    L += ["", "Cost ratio (wall per simulated ms, network / reduced-order of the same severity):", ""]
-    for label, sev, _, _ in RUNS:
-        v = cache.get(f"network h={a.h} {label} w={a.window}")
-        b = cache.get(f"reduced h={a.h} {sev} w={a.window}")
-        if label in labels and v and b and v["ok"]:
-            ratio = v["info"]["wall_s_per_simulated_ms"] / (b["wall_s"] / b["simulated_ms"])
-            L.append(f"- {label}: {ratio:.0f}x ({v['info']['steps']} vs {b['steps']} steps)")
+    L += ["", "Cost ratio (wall per simulated ms, network / reduced-order of the same severity and grid):",
+          ""]
+    for h, labels in grids:
+        tag = "" if h == a.h else f" (h = {h} mm)"
+        for label, sev, _, _ in RUNS:
+            v = cache.get(f"network h={h} {label} w={a.window}")
+            b = cache.get(f"reduced h={h} {sev} w={a.window}")
+            if label in labels and v and b and v["ok"]:
+                ratio = v["info"]["wall_s_per_simulated_ms"] / (b["wall_s"] / b["simulated_ms"])
+                L.append(f"- {label}{tag}: {ratio:.0f}x ({v['info']['steps']} vs {b['steps']} steps)")
     L += ["", f"### GOA (cm^2), annulus flow (mL/s) and drop (mmHg) every {1e3 * SNAP_EVERY_S:.0f} ms", ""]
-    for label, *_ in RUNS:
-        v = cache.get(f"network h={a.h} {label} w={a.window}")
-        if label in labels and v and v["ok"]:
-            L.append(f"- {label}: " + "; ".join(f"{1e3 * t:.0f} ms {g:.2f} / {q:.0f} / {d:.0f}"
-                                              for t, g, q, d in v["snapshots"]))
+    for (h, labels), (label, *_) in [(g, r) for g in grids for r in RUNS]:
+        v = cache.get(f"network h={h} {label} w={a.window}")
+        tag = "" if h == a.h else f" (h = {h} mm)"
+        if label in labels and v and v.get("snapshots"):
+            until = "" if v["ok"] else " (until the failure)"
+            L.append(f"- {label}{tag}{until}: " + "; ".join(f"{1e3 * t:.0f} ms {g:.2f} / {q:.0f} / {d:.0f}"
+                                                         for t, g, q, d in v["snapshots"]))
     L += ["", END]
     text = "\n".join(L) + "\n"
     head = ("# Valve in root with spring-network cusps (issue #5 scope gap, groundwork for issue #8)\n\n"
