@@ -26,8 +26,12 @@ the same run (best of ``--repeats``):
   third to each node: explicit Verlet sub-cycled at its stability limit, and the implicit (backward
   Euler) integrator in one step. The implicit step's cost changes from step to step (its CG count
   grows from about 25 to the cap of 500 per body over the first steps from the random velocities):
-  the mean over ``--repeats`` consecutive steps after the first is what the target row uses, the
-  best of them (what earlier versions reported) is printed beside it.
+  the mean over ``--structure-steps`` (default ``--repeats``) consecutive steps after the first is what
+  the target row uses, the best of them (what earlier versions reported) is printed beside it. Both
+  preconditioners of its CG are timed, step by step in turn: ``linear_solver="cg"`` (3 x 3 node blocks)
+  and ``"factorised"`` (sparse LDL^T factors of a former step's assembled system; its first step,
+  with the first factorisation, is untimed like the CG's first step; the factorisations during the
+  timed steps are counted in, and the cost of one factorisation is printed).
 
 Target of issue #5: IB + structure under 30 % of the fluid step at 128^3 with 50k markers.
 
@@ -146,6 +150,8 @@ def main() -> None:
                     help="also time fluid steps with the IB attached (sparse, dense) in turn with the fluid "
                     "step (noisy on a loaded machine)")
     ap.add_argument("--explicit-repeats", type=int, default=1, help="repeats of the (slow) Verlet advance")
+    ap.add_argument("--structure-steps", type=int, default=None,
+                    help="consecutive implicit steps timed (default: --repeats)")
     ap.add_argument("--structure-accuracy", type=int, default=0, metavar="STEPS",
                     help="only compare the implicit structure with Verlet over STEPS fluid steps")
     args = ap.parse_args()
@@ -180,11 +186,13 @@ def main() -> None:
     rows = []
     for m in args.markers:
         nets = {}
-        for integ in ("verlet", "implicit"):
+        for integ in ("verlet", "implicit", "factorised"):
             nets[integ] = []
             for sub, radius, centre in BODIES[m]:
+                kw = (dict(integrator="implicit", linear_solver="factorised") if integ == "factorised"
+                      else dict(integrator=integ))
                 net = SpringNetwork(icosphere(sub, radius * L, tuple(c * L for c in centre)),
-                                    MembraneMaterial(damping_per_s=50.0), 1.5e-3, integrator=integ)
+                                    MembraneMaterial(damping_per_s=50.0), 1.5e-3, **kw)
                 net.set_positions(net.x, 1e-3 * np.random.default_rng(1).standard_normal(net.x.shape))
                 nets[integ].append(net)
         ib = ImmersedBoundary(box, [DeformableBody(net) for net in nets["implicit"]], iterations=2,
@@ -313,49 +321,76 @@ def main() -> None:
             IK.faces_to_nodes(ev.force_N[s:e], body.faces, nl)
             loads.append(nl)
         res = {}
-        for integ, reps in (("implicit", args.repeats), ("verlet", args.explicit_repeats)):
-            group = nets[integ]
-            for net, nl in zip(group, loads, strict=True):
-                net.advance(dt, nl)  # compile, first step from the random velocities
-            before = sum(net.substeps_taken for net in group)
-            cg = []
+        steps = args.structure_steps or args.repeats
+        implicit_groups = ("implicit", "factorised")
+        for integ in (*implicit_groups, "verlet"):
+            for net, nl in zip(nets[integ], loads, strict=True):
+                net.advance(dt, nl)  # compile, first step from the random velocities (first factorisation)
+        before = {integ: sum(net.substeps_taken for net in nets[integ]) for integ in nets}
+        fact0 = sum(net.factorisations for net in nets["factorised"])
+        cgs = {integ: [] for integ in nets}
+        times = {integ: [] for integ in nets}
 
-            def struct_step(group=group, cg=cg, loads=loads) -> None:
-                cg.append([])
-                for net, nl in zip(group, loads, strict=True):
-                    net.advance(dt, nl)
-                    cg[-1].append(net.last_linear_iterations)
+        def struct_step(integ, loads=loads, nets=nets, cgs=cgs, times=times) -> None:
+            cgs[integ].append([])
+            t0 = time.perf_counter()
+            for net, nl in zip(nets[integ], loads, strict=True):
+                net.advance(dt, nl)
+                cgs[integ][-1].append(net.last_linear_iterations)
+            times[integ].append(time.perf_counter() - t0)
 
-            times = []
-            for _ in range(reps):
-                t0 = time.perf_counter()
-                struct_step()
-                times.append(time.perf_counter() - t0)
-            substeps = (sum(net.substeps_taken for net in group) - before) / reps / len(group)
-            res[integ] = (float(np.mean(times)), substeps, sum(map(sum, cg)) / reps, min(times), cg)
+        for _ in range(steps):  # the two preconditioners step by step in turn (the load drifts)
+            for integ in implicit_groups:
+                struct_step(integ)
+        for _ in range(args.explicit_repeats):
+            struct_step("verlet")
+        for integ in nets:
+            group, reps = nets[integ], len(times[integ])
+            substeps = (sum(net.substeps_taken for net in group) - before[integ]) / reps / len(group)
+            res[integ] = (float(np.mean(times[integ])), substeps, sum(map(sum, cgs[integ])) / reps,
+                          min(times[integ]), cgs[integ])
+        fact = sum(net.factorisations for net in nets["factorised"]) - fact0
+        t_fact = []
+        for net in nets["factorised"]:  # one factorisation per body, timed
+            key, nt = net._factors.key, net._implicit_work
+            t0 = time.perf_counter()
+            net._factors.factorise(*key, net.mesh.edges, nt[3], nt[4], net.mesh.hinges, nt[6], nt[5],
+                                   net.mass_kg, net._inv_mass)
+            t_fact.append(time.perf_counter() - t0)
+        res["factorisation"] = (sum(t_fact), fact, [net._factors.nnz_factors for net in nets["factorised"]])
         t_fl.append(best_of(lambda: fluid.advance(steps=1, dt=dt), args.repeats))
         nodes = sum(net.mesh.n_nodes for net in nets["implicit"])
         rows.append((mk.n, nodes, min(t_fl), t_ib, t_ib_old, t_mls_old, t_mls, t_load, res, t_ib_unfused,
                      t_zero, t_upd, t_apply, t_add, t_ib_dense, t_in, t_points))
     load1 = os.getloadavg()
     print(f"\n{'markers':>8} {'nodes':>7} {'fluid ms':>8} {'IB ms':>7} {'dense':>7} {'in fl':>7} "
-          f"{'dense':>7} {'impl ms':>8} {'best':>7} {'CG it':>6} | {'IB/fl':>6} {'dense':>6} {'in fl':>6} "
-          f"{'dense':>6} {'impl/fl':>7} {'best':>6} {'IB+impl/fl':>10} {'best':>6}")
+          f"{'dense':>7} {'impl ms':>8} {'best':>7} {'CG it':>6} {'fact ms':>8} {'CG it':>6} | {'IB/fl':>6} "
+          f"{'dense':>6} {'in fl':>6} {'dense':>6} {'impl/fl':>7} {'best':>6} {'fact/fl':>7} "
+          f"{'IB+impl/fl':>10} {'best':>6} {'IB+fact/fl':>10}")
     for r in rows:
         mcount, nodes, t_fluid, t_ib = r[0], r[1], r[2], r[3]
         t_ibd, t_in = r[14], r[15]
         t_imp, _s, cg, t_imp_best, _cgs = r[8]["implicit"]
+        t_fac, _s, cg_f, _b, _c = r[8]["factorised"]
         print(f"{mcount:>8} {nodes:>7} {t_fluid * 1e3:>8.1f} {t_ib * 1e3:>7.1f} {t_ibd * 1e3:>7.1f} "
               f"{t_in[True] * 1e3:>7.1f} {t_in[False] * 1e3:>7.1f} {t_imp * 1e3:>8.1f} "
-              f"{t_imp_best * 1e3:>7.1f} {cg:>6.0f} | {t_ib / t_fluid:>6.3f} {t_ibd / t_fluid:>6.3f} "
-              f"{t_in[True] / t_fluid:>6.3f} {t_in[False] / t_fluid:>6.3f} {t_imp / t_fluid:>7.3f} "
-              f"{t_imp_best / t_fluid:>6.3f} "
-              f"{(t_ib + t_imp) / t_fluid:>10.3f} {(t_ib + t_imp_best) / t_fluid:>6.3f}")
+              f"{t_imp_best * 1e3:>7.1f} {cg:>6.0f} {t_fac * 1e3:>8.1f} {cg_f:>6.1f} | "
+              f"{t_ib / t_fluid:>6.3f} {t_ibd / t_fluid:>6.3f} {t_in[True] / t_fluid:>6.3f} "
+              f"{t_in[False] / t_fluid:>6.3f} "
+              f"{t_imp / t_fluid:>7.3f} {t_imp_best / t_fluid:>6.3f} {t_fac / t_fluid:>7.3f} "
+              f"{(t_ib + t_imp) / t_fluid:>10.3f} {(t_ib + t_imp_best) / t_fluid:>6.3f} "
+              f"{(t_ib + t_fac) / t_fluid:>10.3f}")
     print("(IB: sparse path, as the fluid now runs it; dense: the zeroing + forcing + full add; in fl: fluid "
           "step with the IB minus the fluid step, timed in turn (--end-to-end); impl: mean of the "
-          "consecutive implicit steps, best: the cheapest of them)")
+          "consecutive implicit steps with the block-Jacobi CG, best: the cheapest of them; fact: mean of "
+          "the same steps with the factorised preconditioner, timed in turn with impl)")
     for r in rows:
-        print(f"implicit CG iterations per step and body at {r[0]} markers: {r[8]['implicit'][4]}")
+        print(f"implicit CG iterations per step and body at {r[0]} markers: block Jacobi "
+              f"{r[8]['implicit'][4]}; factorised {r[8]['factorised'][4]}")
+        t_f, nfact, nnz = r[8]["factorisation"]
+        print(f"  factorised: {nfact} factorisations in the timed steps (counted in its mean); one "
+              f"factorisation of every body {t_f * 1e3:.0f} ms = {t_f / r[2]:.2f} fluid steps; entries of L "
+              f"per body {nnz}")
     print(f"\n{'markers':>8} {'loads ms':>8} {'Verlet ms':>9} {'substeps':>8} | {'loads/fl':>8} "
           f"{'Verlet/fl':>9} | IB unfused ms, /fl | IB before ms, /fl | MLS field ms before/after")
     for mcount, _nodes, t_fluid, _t_ib, t_ib_old, t_mo, t_mn, t_load, res, t_ibu, *_rest in rows:
