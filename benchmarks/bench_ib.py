@@ -125,7 +125,8 @@ def structure_accuracy(dt: float, steps: int) -> None:
     configs = [("backward Euler, converged (Newton 10, CG 1e-6)",
                 dict(newton_iterations=10, newton_tolerance=1e-6, linear_tolerance=1e-6,
                      max_linear_iterations=5000)),
-               ("backward Euler, defaults (Newton 1, CG 1e-3)", {}),
+               ("backward Euler, defaults (Newton 1, CG 1e-3), block Jacobi", dict(linear_solver="cg")),
+               ("backward Euler, Newton 1, CG 1e-3, factorised", dict(linear_solver="factorised")),
                ("backward Euler, Newton 1, CG 1e-2", dict(linear_tolerance=1e-2)),
                ("backward Euler, Newton 1, CG capped at 50",
                 dict(linear_tolerance=1e-2, max_linear_iterations=50))]

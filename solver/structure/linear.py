@@ -161,7 +161,6 @@ class FactorisedPreconditioner:
                         hk, hg, mass, inv_mass, mcoef, kcoef)
         lu = splu(p.matrix(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                   options=dict(SymmetricMode=True))
-        self.lu = lu
         if not np.array_equal(lu.perm_r, lu.perm_c):  # no pivoting asked: SuperLU kept the ordering
             raise RuntimeError("the symmetric factorisation pivoted (J is not positive definite?)")
         low = sp.tril(lu.L, k=-1, format="csr")  # U = D L^T (symmetric, unpivoted): only L is kept

@@ -62,15 +62,18 @@ class SpringNetwork:
         default, 1, is the linearly implicit scheme (one linear solve per step).
     linear_tolerance, max_linear_iterations : relative residual and iteration cap of each CG solve.
         Defaults (1e-3, 500) are what a fluid step needs: on a leaflet-like sphere (E = 2 MPa, 0.2 mm
-        edges) at a 0.22 ms step, ~130 CG iterations, positions within 1 % of a converged backward
-        Euler solve; 20 iterations there are unstable, 50 give 17 % errors.
-    linear_solver : preconditioner of that CG: ``"cg"`` (the default: inverse 3 x 3 node blocks) or
-        ``"factorised"`` (the sparse LU factors of the assembled system, volume term left out, of a
-        former step; refactorised before the next step when a step needed more than
-        ``refactor_iterations`` CG iterations per Newton iteration, or when dt or the integrator
-        changed). The CG and its tolerance are the same (on the current system); only the
-        preconditioner differs. Factorising costs seconds and its factors tens of MB at 10k nodes (fill
-        of a sparse LU on a surface mesh): measured in ``docs/performance-ib.md``.
+        edges) at a 0.22 ms step, with block Jacobi (``linear_solver="cg"``) ~130 CG iterations,
+        positions within 1 % of a converged backward Euler solve; 20 iterations there are unstable, 50
+        give 17 % errors. With the factorised preconditioner: 1-2 iterations.
+    linear_solver : preconditioner of that CG: ``"factorised"`` (the default: the sparse LDL^T factors
+        of the assembled system, volume term left out, of a former step; refactorised before the next
+        step when a step needed more than ``refactor_iterations`` CG iterations per Newton iteration,
+        or when dt or the integrator changed; if a factorisation fails, block Jacobi for that step) or
+        ``"cg"`` (the inverse 3 x 3 node blocks, matrix-free only). The CG and its stopping test are the
+        same (on the current system, in the block-Jacobi norm); only the preconditioner differs. With
+        the factors the CG converges in 1-2 iterations where block Jacobi needs hundreds or stops at the
+        cap; a factorisation costs ~1 s at 2.5k nodes and ~7 s at 10k nodes (10M entries of L, 80 MB),
+        once: measured in ``docs/performance-ib.md``.
 
     After an implicit ``advance``: ``last_newton_iterations``, ``last_linear_iterations`` (CG total),
     ``factorisations`` (``"factorised"``: how many so far).
@@ -80,7 +83,8 @@ class SpringNetwork:
                  fibre_direction: np.ndarray | None = None, clamped: np.ndarray | None = None,
                  volume_modulus_Pa: float = 0.0, stiffness_factor: float = 1.0, integrator: str = "verlet",
                  newton_iterations: int = 1, newton_tolerance: float = 1e-6, linear_tolerance: float = 1e-3,
-                 max_linear_iterations: int = 500, linear_solver: str = "cg", refactor_iterations: int = 10):
+                 max_linear_iterations: int = 500, linear_solver: str = "factorised",
+                 refactor_iterations: int = 10):
         self.mesh = mesh
         self.material = material
         n, nf = mesh.n_nodes, mesh.n_faces
@@ -263,9 +267,14 @@ class SpringNetwork:
                 # the tangent at the current positions (the step's own is not known yet)
                 K.tangent_stiffness(self.x, m.edges, self._l0, self._c, self._a, m.hinges, self._theta0,
                                     self._kb, m.faces, self._kv, self._v0, ek, ed, hg, hk, gv, blk)
-                self._factors.factorise(*key, m.edges, ek, ed, m.hinges, hk, hg, self.mass_kg, self._inv_mass)
+                try:
+                    self._factors.factorise(*key, m.edges, ek, ed, m.hinges, hk, hg, self.mass_kg,
+                                            self._inv_mass)
+                except RuntimeError:  # singular or pivoted (J not positive definite): block Jacobi
+                    self._factors.arrays = None
+                    self._factors.key = (math.nan, math.nan)
                 self._refactor = False
-            lu = self._factors.arrays
+            lu = self._factors.arrays if self._factors.arrays is not None else _NO_FACTORS
         self.energy_J = K.implicit_step(self.x, self.v, self.a, self.f, self.f_ext, self.mass_kg,
                                         self._inv_mass, self.damping_per_s, dt, b0, b1, g0, g1,
                                         self.newton_iterations,

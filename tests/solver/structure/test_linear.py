@@ -92,12 +92,12 @@ def test_factorised_step_is_the_converged_cg_step(kv):
     trajectory (the same stopping test, in the block-Jacobi norm)."""
     load = 2e-4 * np.tanh(icosphere(2, R).nodes / R)
     tight = dict(linear_tolerance=1e-10, max_linear_iterations=5000)
-    x_ref, it_ref = _trajectory(sphere(kv=kv, **tight), 12, load)
+    x_ref, it_ref = _trajectory(sphere(kv=kv, linear_solver="cg", **tight), 12, load)
     x_fac, it_fac = _trajectory(sphere(kv=kv, linear_solver="factorised", **tight), 12, load)
     disp = np.abs(x_ref - icosphere(2, R).nodes).max()
     assert np.abs(x_fac - x_ref).max() < 1e-7 * disp
     assert max(it_fac) < min(it_ref) / 3
-    net_cg, net_fac = sphere(kv=kv), sphere(kv=kv, linear_solver="factorised")
+    net_cg, net_fac = sphere(kv=kv, linear_solver="cg"), sphere(kv=kv, linear_solver="factorised")
     x_cg, it_cg = _trajectory(net_cg, 12, load)
     x_f, it_f = _trajectory(net_fac, 12, load)
     assert min(it_cg[2:]) > 10 and max(it_f) <= (2 if kv == 0.0 else 6)
@@ -136,7 +136,7 @@ def test_refactorised_when_the_factors_no_longer_fit():
     net.advance(2 * DT)
     assert net.factorisations == 2
     # a large deformation with the factors of the former state: more iterations, same answer
-    ref = sphere(linear_tolerance=1e-10, max_linear_iterations=5000)
+    ref = sphere(linear_tolerance=1e-10, max_linear_iterations=5000, linear_solver="cg")
     for a in (net, ref):
         a.linear_tolerance = 1e-10
         a.max_linear_iterations = 5000
@@ -152,9 +152,23 @@ def test_refactorised_when_the_factors_no_longer_fit():
     assert np.abs(net.x - ref.x).max() < 1e-8 * np.abs(ref.x).max()
 
 
+def test_failed_factorisation_falls_back_to_block_jacobi(monkeypatch):
+    """If SuperLU fails (J not positive definite), the step is the block-Jacobi CG's, bit for bit."""
+    import solver.structure.linear as lin
+
+    def fail(*args, **kwargs):
+        raise RuntimeError("Factor is exactly singular")
+
+    monkeypatch.setattr(lin, "splu", fail)
+    load = 2e-4 * np.tanh(icosphere(2, R).nodes / R)
+    x_f, it_f = _trajectory(sphere(linear_solver="factorised"), 4, load)
+    x_c, it_c = _trajectory(sphere(linear_solver="cg"), 4, load)
+    assert np.array_equal(x_f, x_c) and it_f == it_c and min(it_c[2:]) > 10
+
+
 def test_linear_solver_option_is_checked():
     with pytest.raises(InputError):
         sphere(linear_solver="lu")
     with pytest.raises(InputError):
         sphere(refactor_iterations=0)
-    assert sphere().linear_solver == "cg"
+    assert sphere().linear_solver == "factorised"
