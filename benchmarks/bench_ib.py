@@ -122,14 +122,15 @@ def structure_accuracy(dt: float, steps: int) -> None:
     print(f"\nstructure accuracy, {steps} fluid steps of {dt * 1e3:.3f} ms, 2562 nodes: Verlet "
           f"{ref.substeps_taken / steps:.0f} substeps/step, {t_ref * 1e3:.1f} ms/step, max displacement "
           f"{disp * 1e6:.1f} um")
-    configs = [("backward Euler, converged (Newton 10, CG 1e-6)",
+    cg = dict(linear_solver="cg")  # block Jacobi
+    configs = [("backward Euler, converged (Newton 10, CG 1e-6, block Jacobi)",
                 dict(newton_iterations=10, newton_tolerance=1e-6, linear_tolerance=1e-6,
-                     max_linear_iterations=5000)),
-               ("backward Euler, defaults (Newton 1, CG 1e-3), block Jacobi", dict(linear_solver="cg")),
-               ("backward Euler, Newton 1, CG 1e-3, factorised", dict(linear_solver="factorised")),
-               ("backward Euler, Newton 1, CG 1e-2", dict(linear_tolerance=1e-2)),
-               ("backward Euler, Newton 1, CG capped at 50",
-                dict(linear_tolerance=1e-2, max_linear_iterations=50))]
+                     max_linear_iterations=5000, **cg)),
+               ("backward Euler, Newton 1, CG 1e-3, block Jacobi", cg),
+               ("backward Euler, defaults (Newton 1, CG 1e-3, factorised)", {}),
+               ("backward Euler, Newton 1, CG 1e-2, block Jacobi", dict(linear_tolerance=1e-2, **cg)),
+               ("backward Euler, Newton 1, CG capped at 50, block Jacobi",
+                dict(linear_tolerance=1e-2, max_linear_iterations=50, **cg))]
     for name, kw in configs:
         try:
             traj, cg, t = run(make("implicit", **kw))
@@ -190,8 +191,10 @@ def main() -> None:
         for integ in ("verlet", "implicit", "factorised"):
             nets[integ] = []
             for sub, radius, centre in BODIES[m]:
-                kw = (dict(integrator="implicit", linear_solver="factorised") if integ == "factorised"
-                      else dict(integrator=integ))
+                kw = dict(integrator=integ)
+                if integ != "verlet":
+                    kw = dict(integrator="implicit",
+                              linear_solver="factorised" if integ == "factorised" else "cg")
                 net = SpringNetwork(icosphere(sub, radius * L, tuple(c * L for c in centre)),
                                     MembraneMaterial(damping_per_s=50.0), 1.5e-3, **kw)
                 net.set_positions(net.x, 1e-3 * np.random.default_rng(1).standard_normal(net.x.shape))
