@@ -381,7 +381,7 @@ def _precondition(r, z, inv_mass, pinv, lu):
         for i in range(r.shape[0]):
             _apply_block(pinv, r, z, i)
         return
-    apply_lu(r, z, lu[0], lu[1], lu[2], lu[3], lu[4], lu[5], lu[6])
+    apply_lu(r, z, lu[0], lu[1], lu[2], lu[3], lu[4], lu[5])
     for i in range(r.shape[0]):
         if inv_mass[i] <= 0.0:
             for k in range(3):

@@ -11,8 +11,8 @@ nodes are the identity (scaled by the node mass), which the CG never sees (it wo
 The sparsity pattern is fixed by the mesh (node pairs of the edges and of the hinges' opposite nodes)
 and built once (:class:`TangentPattern`); only the values change (:func:`assemble_blocks`).
 :class:`FactorisedPreconditioner` factorises ``J`` with SuperLU (``scipy.sparse.linalg.splu``, symmetric
-mode, minimum-degree ordering of ``J + J^T``, no pivoting: ``J`` is symmetric positive definite) and
-hands the factors to the Numba CG as CSR arrays of ``L`` in ``J = L D L^T`` (:func:`apply_lu`), so
+mode, a minimum-degree ordering of the node graph, no pivoting: ``J`` is symmetric positive definite) and
+hands the factors to the Numba CG as 3 x 3 blocks of ``L`` in ``J = L D L^T`` (:func:`apply_lu`), so
 the whole Newton step stays in one kernel. A factorisation of a former step's ``J`` is the exact
 inverse of a nearby matrix: the CG on the current system then needs one or two iterations, and the
 factorisation is redone only when it needs more (``SpringNetwork(refactor_iterations=...)``).
@@ -118,38 +118,63 @@ def assemble_blocks(data, diag, edge_ij, edge_ji, hinge, row, col, edges, ek, ed
 
 
 @njit(cache=True)
-def apply_lu(r, z, lp, li, lx, d, perm_r, perm_c, tmp):
-    """``z = J0^-1 r`` (r, z (N, 3)) with the factors of ``P J0 P^T = L D L^T`` (``L`` strictly lower as
-    CSR arrays ``lp, li, lx``, ``D`` the diagonal ``d``; ``P`` from ``perm_r``, ``perm_c``, which are the
-    same permutation for the symmetric factorisation): ``J0^-1 = Pc L^-T D^-1 L^-1 Pr``. ``tmp`` (3N,)."""
-    n3 = tmp.shape[0]
-    for k in range(n3):
-        tmp[perm_r[k]] = r[k // 3, k % 3]
-    for k in range(n3):  # L y = Pr r (unit diagonal)
-        s = tmp[k]
-        for t in range(lp[k], lp[k + 1]):
-            s -= np.float64(lx[t]) * tmp[li[t]]
-        tmp[k] = s
-    for k in range(n3):
-        tmp[k] /= d[k]
-    for k in range(n3 - 1, -1, -1):  # L^T w = D^-1 y, column by column of L^T (row k of L)
-        s = tmp[k]
-        for t in range(lp[k], lp[k + 1]):
-            tmp[li[t]] -= np.float64(lx[t]) * s
-    for k in range(n3):
-        z[k // 3, k % 3] = tmp[perm_c[k]]
+def apply_lu(r, z, lp, li, lx, d, order, tmp):
+    """``z = J0^-1 r`` (r, z (N, 3)) with the factors of ``P J0 P^T = L D L^T``, ``P`` a node permutation
+    (new node ``a`` is node ``order[a]``) and ``L`` (unit lower) stored by 3 x 3 node blocks: block-CSR
+    ``lp`` (N + 1), ``li`` (B,), ``lx`` (B, 3, 3), the diagonal block (unit lower) last in each block row;
+    ``d`` (N, 3) the diagonal of ``D``. ``tmp`` (N, 3) scratch."""
+    n = lp.shape[0] - 1
+    for a in range(n):
+        o = order[a]
+        for k in range(3):
+            tmp[a, k] = r[o, k]
+    for a in range(n):  # L y = P r
+        y0, y1, y2 = tmp[a, 0], tmp[a, 1], tmp[a, 2]
+        end = lp[a + 1] - 1
+        for t in range(lp[a], end):
+            b = li[t]
+            t0, t1, t2 = tmp[b, 0], tmp[b, 1], tmp[b, 2]
+            y0 -= lx[t, 0, 0] * t0 + lx[t, 0, 1] * t1 + lx[t, 0, 2] * t2
+            y1 -= lx[t, 1, 0] * t0 + lx[t, 1, 1] * t1 + lx[t, 1, 2] * t2
+            y2 -= lx[t, 2, 0] * t0 + lx[t, 2, 1] * t1 + lx[t, 2, 2] * t2
+        y1 -= lx[end, 1, 0] * y0
+        y2 -= lx[end, 2, 0] * y0 + lx[end, 2, 1] * y1
+        tmp[a, 0] = y0
+        tmp[a, 1] = y1
+        tmp[a, 2] = y2
+    for a in range(n):
+        for k in range(3):
+            tmp[a, k] /= d[a, k]
+    for a in range(n - 1, -1, -1):  # L^T w = D^-1 y: w_a final once the later rows have scattered into it
+        end = lp[a + 1] - 1
+        w2 = tmp[a, 2]
+        w1 = tmp[a, 1] - lx[end, 2, 1] * w2
+        w0 = tmp[a, 0] - lx[end, 1, 0] * w1 - lx[end, 2, 0] * w2
+        tmp[a, 0] = w0
+        tmp[a, 1] = w1
+        tmp[a, 2] = w2
+        for t in range(lp[a], end):
+            b = li[t]
+            tmp[b, 0] -= lx[t, 0, 0] * w0 + lx[t, 1, 0] * w1 + lx[t, 2, 0] * w2
+            tmp[b, 1] -= lx[t, 0, 1] * w0 + lx[t, 1, 1] * w1 + lx[t, 2, 1] * w2
+            tmp[b, 2] -= lx[t, 0, 2] * w0 + lx[t, 1, 2] * w1 + lx[t, 2, 2] * w2
+    for a in range(n):
+        o = order[a]
+        for k in range(3):
+            z[o, k] = tmp[a, k]
 
 
 class FactorisedPreconditioner:
     """Sparse LU factors of ``J = mcoef M + kcoef K`` (without the volume term) for the Numba CG.
 
     ``factorise(...)`` assembles ``J`` from the tangent coefficients and factorises it; ``arrays`` are
-    the factors as the kernel takes them (``lp, li, lx, d, perm_r, perm_c, tmp``: :func:`apply_lu`);
-    ``nnz_factors`` the entries of ``L`` and ``D``;
+    the factors as the kernel takes them (``lp, li, lx, d, order, tmp``: :func:`apply_lu`);
+    ``nnz_factors`` the entries of ``L``'s 3 x 3 blocks;
     ``key`` the (mcoef, kcoef) it was built for; ``factorisations`` counts them."""
 
     def __init__(self, n_nodes: int, edges: np.ndarray, hinges: np.ndarray):
         self.pattern = TangentPattern(n_nodes, edges, hinges)
+        self.order: np.ndarray | None = None  # node ordering, on the first factorisation
         self.arrays: tuple[np.ndarray, ...] | None = None
         self.key = (np.nan, np.nan)
         self.factorisations = 0
@@ -159,17 +184,25 @@ class FactorisedPreconditioner:
         p = self.pattern
         assemble_blocks(p.data, p.diag, p.edge_ij, p.edge_ji, p.hinge, p.row, p.col, edges, ek, ed, hinges,
                         hk, hg, mass, inv_mass, mcoef, kcoef)
-        lu = splu(p.matrix(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+        n = p.n_nodes
+        if self.order is None:  # minimum degree of the node graph (once per mesh): L keeps 3 x 3 blocks
+            graph = sp.csc_matrix((np.where(p.row == p.col, 100.0, 1.0), (p.row, p.col)), shape=(n, n))
+            self.order = np.argsort(splu(graph, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                         options=dict(SymmetricMode=True)).perm_c).astype(np.int64)
+        q = (3 * self.order[:, None] + np.arange(3)).ravel()
+        lu = splu(p.matrix()[q][:, q].tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
                   options=dict(SymmetricMode=True))
-        if not np.array_equal(lu.perm_r, lu.perm_c):  # no pivoting asked: SuperLU kept the ordering
+        if not (np.array_equal(lu.perm_r, np.arange(3 * n)) and np.array_equal(lu.perm_c, np.arange(3 * n))):
             raise RuntimeError("the symmetric factorisation pivoted (J is not positive definite?)")
-        low = sp.tril(lu.L, k=-1, format="csr")  # U = D L^T (symmetric, unpivoted): only L is kept
+        low = sp.bsr_matrix(sp.tril(lu.L, k=0, format="csr"), blocksize=(3, 3))  # U = D L^T: only L kept
         low.sort_indices()
-        diag = lu.U.diagonal().astype(np.float64)
-        # int32 indices and float32 values (sums in float64): the triangular solves are bound by memory
+        lp, li = low.indptr.astype(np.int64), low.indices.astype(np.int32)
+        if not np.array_equal(li[lp[1:] - 1], np.arange(n)):
+            raise RuntimeError("a block row of L does not end with its diagonal block")
+        # float32 blocks, int32 indices (sums in float64): the triangular sweeps are bound by memory
         # traffic, and a preconditioner needs no more than single precision
-        self.arrays = (low.indptr.astype(np.int64), low.indices.astype(np.int32), low.data.astype(np.float32),
-                       diag, lu.perm_r.astype(np.int64), lu.perm_c.astype(np.int64), np.zeros(3 * p.n_nodes))
-        self.nnz_factors = int(low.nnz + len(diag))
+        self.arrays = (lp, li, low.data.astype(np.float32), lu.U.diagonal().reshape(n, 3).astype(np.float64),
+                       self.order, np.zeros((n, 3)))
+        self.nnz_factors = int(low.data.size)
         self.key = (float(mcoef), float(kcoef))
         self.factorisations += 1

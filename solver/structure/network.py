@@ -38,8 +38,8 @@ INTEGRATORS = {"verlet": (0.0, 0.0, 0.0, 0.0), "implicit": (0.0, 1.0, 0.0, 1.0),
                "trapezoidal": (0.25, 0.25, 0.5, 0.5)}
 #: preconditioners of the implicit integrators' CG (``SpringNetwork(linear_solver=...)``)
 LINEAR_SOLVERS = ("cg", "factorised")
-_NO_FACTORS = (np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0, np.float32), np.zeros(0),
-               np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+_NO_FACTORS = (np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros((0, 3, 3), np.float32),
+               np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros((0, 3)))
 
 
 class SpringNetwork:
