@@ -185,6 +185,7 @@ def run_valve_in_root(case: Case, resolution_mm: float = 2.0, progress: Progress
                       fsi_loads: str = "ib", added_damping_velocity: float | None = None,
                       cusp_q0: float = 0.0,
                       cusp_prescribed: Callable[[float], tuple[float, float]] | None = None,
+                      coaptation_gap_mm: float | None = None,
                       ) -> dict[str, Any]:
     """Run the valve-in-root scene for ``case`` over the 0D model's ejection and return metrics and fields.
 
@@ -222,6 +223,8 @@ def run_valve_in_root(case: Case, resolution_mm: float = 2.0, progress: Progress
         ``fields["cusp_history"]``).
     viscosity_m2_per_s : kinematic viscosity; None: the coarse-grid floor ``max(3.5e-6, V_SCALE h /
         CELL_REYNOLDS)``.
+    coaptation_gap_mm : gap between the closed cusps' free edges
+        (:class:`solver.geometry.leaflets.LeafletParameters`; None: its default, 0.4 mm).
 
     Raises
     ------
@@ -287,7 +290,8 @@ def run_valve_in_root(case: Case, resolution_mm: float = 2.0, progress: Progress
     if not (math.isfinite(nu_eff) and nu_eff > 0.0):
         raise InputError("viscosity_m2_per_s must be a positive number.", field="viscosity_m2_per_s")
     root = _root_parameters(resolution_mm)
-    lp = LeafletParameters()
+    lp = (LeafletParameters() if coaptation_gap_mm is None
+          else LeafletParameters(coaptation_gap_mm=float(coaptation_gap_mm)))
     bf = case.resolved_blocked_fraction
     n_s = max(9, int(math.ceil(20e-3 / (LEAFLET_MARKERS * h))) + 1)
     n_t = max(6, int(math.ceil(12e-3 / (LEAFLET_MARKERS * h))) + 1)

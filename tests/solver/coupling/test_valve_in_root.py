@@ -71,6 +71,22 @@ def test_cancel_is_polled_before_the_first_chunk():
     assert seen == [pytest.approx(0.05)]
 
 
+def test_coaptation_gap_reaches_the_geometry():
+    """``coaptation_gap_mm`` builds the cusps: a bad value is refused by LeafletParameters, and with the free
+    edges meeting (gap 0) the closed cusps cover more of the annulus, so the band that blocks the moderate
+    valve's 55 % is narrower than with the default 0.4 mm gap."""
+    from solver.errors import InputError
+
+    case = Case(severity="moderate")
+    zd = simulate(case, "0d")
+    with pytest.raises(InputError) as err:
+        run_valve_in_root(case, resolution_mm=RES, window_s=(0.15, 0.152), zeroD=zd, coaptation_gap_mm=-1.0)
+    assert err.value.field == "coaptation_gap_mm"
+    band = {g: run_valve_in_root(case, resolution_mm=RES, window_s=(0.15, 0.152), zeroD=zd,
+                                 coaptation_gap_mm=g)["info"]["band_t"] for g in (None, 0.0)}
+    assert band[0.0] < band[None] - 0.005, band
+
+
 # ---- reduced-order FSI cusps (solver.coupling.cusps) -------------------------------------------------
 
 @pytest.fixture(scope="module")
