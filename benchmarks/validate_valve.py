@@ -21,7 +21,10 @@ Configurations (keyword arguments of :func:`solver.coupling.valve_in_root.run_va
 - ``kinematic-blood``: kinematic cusps, 0D flow imposed, ``advection="upwind3"``, blood's viscosity (the
   viscosity effect alone; 2.5 mm only);
 - ``kinematic``: the first scene (kinematic cusps, 0D flow imposed, central advection, viscosity floor
-  4 m/s x h / 20).
+  4 m/s x h / 20);
+- ``fsi-gap0``: fsi with a coaptation gap of 0 (the closed cusps' free edges meet; default 0.4 mm), the
+  normal valve at 2.5-1.0 mm only. For the normal valve in the fsi configurations the doc also splits the
+  backward volume at the coaptation (:func:`closure`).
 
 The four severities run in the fsi configuration at every resolution. The issue's extremes (blocked
 fraction 0.95, stiffness x100 and x0.1 of the normal valve) run in the fsi configuration at the coarsest
@@ -42,6 +45,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from solver.case import Case
 from solver.coupling.valve_in_root import run_valve_in_root
 from solver.coupling.valve_level import SCENE_OPTIONS
@@ -56,9 +61,14 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "fsi": dict(SCENE_OPTIONS),
     "kinematic-blood": {"advection": "upwind3", "viscosity_m2_per_s": NU_BLOOD},
     "kinematic": {},
+    "fsi-gap0": {**SCENE_OPTIONS, "coaptation_gap_mm": 0.0},
 }
 #: Resolutions each configuration runs at (None: all requested).
-ONLY_AT = {"kinematic-blood": (2.5,)}
+ONLY_AT = {"kinematic-blood": (2.5,), "fsi-gap0": (2.5, 2.0, 1.25, 1.0)}
+#: Cases each configuration runs (None: all four).
+ONLY_CASES = {"fsi-gap0": ("normal",)}
+#: The closure of the normal valve (backward volume before / after the cusps coapt) is kept for these runs.
+CLOSURE_CASES = ("normal",)
 
 
 #: The extremes of the issue (blocked fraction 0.95, stiffness x100 and x0.1), fsi at the coarse level only.
@@ -86,7 +96,37 @@ def _one(job: tuple[str, float, str]) -> tuple[str, float, str, dict[str, Any] |
         return sev, res, cfg, f"{type(err).__name__}: {err}", time.perf_counter() - t
     keep = {"metrics": r["metrics"], "cells": list(r["info"]["cells"]), "steps": r["info"]["steps"],
             "nu": r["info"]["viscosity_m2_per_s"], "window": list(r["info"]["window_s"])}
+    if _wants_closure(sev, cfg):
+        keep["closure"] = closure(r["timeseries"])
     return sev, res, cfg, keep, time.perf_counter() - t
+
+
+def _wants_closure(sev: str, cfg: str) -> bool:
+    return sev in CLOSURE_CASES and CONFIGS[cfg].get("leaflets") == "fsi"
+
+
+def closure(ts: dict[str, Any]) -> dict[str, float]:
+    """Backward flow through the annulus before and after the FSI cusps coapt.
+
+    After the largest mean opening: the first sample with the flow through the annulus reversed (its time
+    and the mean opening q then) and the first sample with all three cusps at q = 0 (coapted); the
+    backward volume before that sample (closing volume) and from it on (leak of the closed valve, also
+    as a mean rate), mL; time-weighted with the steps as the scene's metrics."""
+    t = np.asarray(ts["t_s"], float)
+    dt = np.asarray(ts["dt_s"], float)
+    qa = np.asarray(ts["Q_annulus_mL_per_s"], float)
+    q = np.vstack([np.asarray(ts[f"q_cusp{k}"], float) for k in range(3)])
+    after = np.arange(len(t)) > int(np.argmax(q.mean(axis=0)))
+    back = np.maximum(-qa, 0.0) * dt
+    rev = np.nonzero(after & (qa < 0.0))[0]
+    shut = np.nonzero(after & (q.max(axis=0) <= 0.0))[0]
+    ic = int(shut[0]) if shut.size else len(t)
+    nan = float("nan")
+    return {"t_reverse_s": float(t[rev[0]]) if rev.size else nan,
+            "q_at_reverse": float(q[:, rev[0]].mean()) if rev.size else nan,
+            "t_coapted_s": float(t[ic]) if shut.size else nan,
+            "back_before_mL": float(back[:ic].sum()), "back_after_mL": float(back[ic:].sum()),
+            "leak_after_mL_per_s": float(back[ic:].sum() / dt[ic:].sum()) if shut.size else nan}
 
 
 def _save(path: str | None, entries: dict[str, Any]) -> None:
@@ -107,7 +147,8 @@ def _f(v: float, nd: int = 2) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--resolutions", type=float, nargs="+", default=[2.5, 2.0, 1.25, 1.0, 0.8])
-    ap.add_argument("--configs", nargs="+", default=["fsi", "kinematic-blood"], choices=list(CONFIGS))
+    ap.add_argument("--configs", nargs="+", default=["fsi", "kinematic-blood", "fsi-gap0"],
+                    choices=list(CONFIGS))
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--no-extremes", action="store_true")
     ap.add_argument("--cache", default=None, help="JSON file of finished runs (read, reused and extended)")
@@ -115,7 +156,7 @@ def main() -> None:
     ap.add_argument("--rerun", action="store_true", help="run again the runs found in --cache")
     args = ap.parse_args()
     jobs = [(sev, res, cfg) for sev in CASES for cfg in args.configs for res in args.resolutions
-            if res in ONLY_AT.get(cfg, (res,))]
+            if res in ONLY_AT.get(cfg, (res,)) and sev in ONLY_CASES.get(cfg, CASES)]
     if "fsi" in args.configs and not args.no_extremes:
         jobs += [(name, max(args.resolutions), "fsi") for name in EXTREMES]
     cache = json.loads(Path(args.cache).read_text()) if args.cache and Path(args.cache).exists() else {}
@@ -124,6 +165,9 @@ def main() -> None:
     done: dict[int, tuple[str, float, str, dict[str, Any] | str, float]] = {}
     for i, (sev, res, cfg) in enumerate(jobs):
         hit = cache.get(key(sev, res, cfg))
+        if (hit is not None and _wants_closure(sev, cfg) and not isinstance(hit["result"], str)
+                and "closure" not in hit["result"]):
+            hit = None  # recorded before the closure was kept: run again
         if hit is not None and not args.rerun:
             done[i] = (sev, res, cfg, hit["result"], hit["wall_s"])
     todo = [i for i in range(len(jobs)) if i not in done]
@@ -144,12 +188,14 @@ def main() -> None:
                 ran += 1
                 print(res[0], res[2], res[1], f"{res[4]:.0f} s", res[3] if isinstance(res[3], str) else
                       {k: round(v, 3) for k, v in res[3]["metrics"].items()}, flush=True)
-                if not isinstance(res[3], str):  # failures are not cached: they run again next time
-                    _save(args.cache, {key(res[0], res[1], res[2]): {
-                        "result": res[3], "wall_s": res[4], "load": os.getloadavg()[0], "jobs": args.jobs,
-                        "finished": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")}})
-                _write(jobs, done, zd, args, time.perf_counter() - t0, ran)
-    _write(jobs, done, zd, args, time.perf_counter() - t0, ran)
+                # a failure (its message) is kept too: its row says what went wrong; --rerun tries again
+                now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+                entry = {"result": res[3], "wall_s": res[4], "load": os.getloadavg()[0],
+                         "jobs": args.jobs, "finished": now}
+                cache[key(res[0], res[1], res[2])] = entry
+                _save(args.cache, {key(res[0], res[1], res[2]): entry})
+                _write(jobs, done, zd, args, time.perf_counter() - t0, ran, cache)
+    _write(jobs, done, zd, args, time.perf_counter() - t0, ran, cache)
     print("wrote", OUT)
 
 
@@ -162,26 +208,31 @@ def monotone(values: list[float]) -> bool:
 def summary(jobs: list[tuple[str, float, str]], done: dict[int, Any], zd: dict[str, dict[str, float]]
             ) -> list[str]:
     """Per resolution of the fsi configuration: jet and mean TPD of the four severities, monotone or not."""
-    got = {(sev, res): out for i, (sev, res, cfg, out, _) in done.items() if cfg == "fsi" and sev in CASES
-           and not isinstance(out, str)}
+    got = {(sev, res): out for i, (sev, res, cfg, out, _) in done.items() if cfg == "fsi" and sev in CASES}
     resolutions = sorted({res for sev, res, cfg in jobs if cfg == "fsi" and sev in CASES}, reverse=True)
     lines = ["| h (mm) | jet 3D normal / mild / moderate / severe (m/s) | jet monotone "
-             "| Δp mean 3D normal / mild / moderate / severe (mmHg) | TPD monotone | both | RF normal 3D |",
-             "|---|---|---|---|---|---|---|"]
+             "| Δp mean 3D normal / mild / moderate / severe (mmHg) | TPD monotone | both "
+             "| axial jet 3D (m/s) | axial monotone | RF normal 3D |",
+             "|---|---|---|---|---|---|---|---|---|"]
     n_both = 0
     for res in resolutions:
         outs = [got.get((sev, res)) for sev in CASES]
-        if any(o is None for o in outs):
-            lines.append(f"| {res:g} | not all four cases finished | | | | | |")
+        if any(o is None or isinstance(o, str) for o in outs):
+            failed = [f"{sev}: {o.split(':')[0]}" for sev, o in zip(CASES, outs, strict=True)
+                      if isinstance(o, str)]
+            lines.append(f"| {res:g} | not all four cases finished ({', '.join(failed) or 'not run yet'}) "
+                         "| | | | | | | |")
             continue
         jet = [o["metrics"]["jet_velocity_peak_m_per_s"] for o in outs]
         tpd = [o["metrics"]["tpd_mean_mmHg"] for o in outs]
         mj, mt = monotone(jet), monotone(tpd)
         n_both += mj and mt
         rf = outs[0]["metrics"]["regurgitant_fraction"]
+        axial = [o["metrics"]["jet_axial_velocity_peak_m_per_s"] for o in outs]
         lines.append(f"| {res:g} | {' / '.join(_f(v) for v in jet)} | {'yes' if mj else '**no**'} "
                      f"| {' / '.join(_f(v, 1) for v in tpd)} | {'yes' if mt else '**no**'} "
-                     f"| {'yes' if mj and mt else '**no**'} | {_f(100 * rf, 1)} % |")
+                     f"| {'yes' if mj and mt else '**no**'} | {' / '.join(_f(v) for v in axial)} "
+                     f"| {'yes' if monotone(axial) else '**no**'} | {_f(100 * rf, 1)} % |")
     z = [zd[sev] for sev in CASES]
     p = [case_values(sev) for sev in CASES]
     for name, src, rf in (("0D", z, z[0]["aortic_regurgitant_fraction"]), ("paper", p, None)):
@@ -189,15 +240,35 @@ def summary(jobs: list[tuple[str, float, str]], done: dict[int, Any], zd: dict[s
         tpd = [v["tpd_mean_mmHg"] for v in src]
         lines.append(f"| {name} | {' / '.join(_f(v) for v in jet)} | {'yes' if monotone(jet) else 'no'} "
                      f"| {' / '.join(_f(v, 1) for v in tpd)} | {'yes' if monotone(tpd) else 'no'} "
-                     f"| {'yes' if monotone(jet) and monotone(tpd) else 'no'} "
+                     f"| {'yes' if monotone(jet) and monotone(tpd) else 'no'} | | "
                      f"| {'-' if rf is None else _f(100 * rf, 1) + ' %'} |")
     lines += ["", f"Resolutions with jet and mean TPD both monotone normal -> severe: {n_both} of "
-              f"{len(resolutions)}."]
+              f"{len(resolutions)}. Jet: max |u| (the levels' `jet_velocity_peak_m_per_s`); axial jet:",
+              "max u_z over the same samples and region."]
+    return lines
+
+
+def closure_table(done: dict[int, Any]) -> list[str]:
+    """The normal valve's regurgitation split at the coaptation, per configuration and resolution."""
+    rows = sorted(((cfg, res, out) for sev, res, cfg, out, _ in done.values()
+                   if not isinstance(out, str) and "closure" in out), key=lambda r: (r[0], -r[1]))
+    lines = ["| config | gap (mm) | h (mm) | RF 3D | forward (mL) | backward before coaptation (mL) "
+             "| after (mL) | leak after (mL/s) | flow reverses (s) | mean q then | coapted (s) "
+             "| opening peak |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for cfg, res, out in rows:
+        m, c = out["metrics"], out["closure"]
+        gap = CONFIGS[cfg].get("coaptation_gap_mm", 0.4)
+        lines.append(f"| {cfg} | {gap:g} | {res:g} | {_f(100 * m['regurgitant_fraction'], 1)} % "
+                     f"| {_f(m['forward_volume_mL'], 1)} | {_f(c['back_before_mL'])} "
+                     f"| {_f(c['back_after_mL'])} | {_f(c['leak_after_mL_per_s'], 1)} "
+                     f"| {_f(c['t_reverse_s'], 4)} | {_f(c['q_at_reverse'])} "
+                     f"| {_f(c['t_coapted_s'], 4)} | {_f(m['opening_peak'])} |")
     return lines
 
 
 def _write(jobs: list[tuple[str, float, str]], done: dict[int, Any], zd: dict[str, dict[str, float]],
-           args: argparse.Namespace, total: float, n_ran: int) -> None:
+           args: argparse.Namespace, total: float, n_ran: int, cache: dict[str, Any]) -> None:
     results = [done[i] for i in range(len(jobs)) if i in done]
     pending = [jobs[i] for i in range(len(jobs)) if i not in done]
     load = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
@@ -206,7 +277,17 @@ def _write(jobs: list[tuple[str, float, str]], done: dict[int, Any], zd: dict[st
                 f"each, on the shared 2-core machine; at the end `{load}`, so wall times are inflated by "
                 f"other work; {len(results) - n_ran} runs from the cache")
     else:
-        when = "all runs from the cache (each run's load average and finish time are in it)"
+        when = "all from the cache"
+    entries = [cache[k] for sev, res, cfg, *_ in results if (k := key(sev, res, cfg)) in cache]
+    if entries:  # every run's own record: when it finished, the load then, the processes
+        fin = sorted(e["finished"] for e in entries)
+        loads = [e["load"] for e in entries]
+        procs = "/".join(str(j) for j in sorted({e["jobs"] for e in entries}))
+        wall = sum(e["wall_s"] for e in entries) / 60
+        when += (f"; the records of the {len(entries)} runs: finished {fin[0]} to {fin[-1]} in {procs} "
+                 f"process(es), one thread each, sum of the wall times {wall:.1f} min, 1-min load average "
+                 f"at their ends {min(loads):.1f}-{max(loads):.1f} on the shared "
+                 "2-core machine")
     lines = [
         BEGIN,
         "# Valve in root: validation under grid refinement",
@@ -227,7 +308,9 @@ def _write(jobs: list[tuple[str, float, str]], done: dict[int, Any], zd: dict[st
         "  viscosity;",
         "- **kinematic-blood**: cusps opened by the 0D state, 0D flow imposed, `upwind3`, blood's viscosity;",
         "- **kinematic** (with `--configs kinematic`): the first scene (0D flow imposed, central advection,",
-        "  viscosity floor `4 m/s x h / 20`, 114-143x blood; its numbers: `docs/ib-structure.md`).",
+        "  viscosity floor `4 m/s x h / 20`, 114-143x blood; its numbers: `docs/ib-structure.md`);",
+        "- **fsi-gap0**: fsi with the closed cusps' free edges meeting (coaptation gap 0 instead of 0.4 mm),",
+        "  normal valve, 2.5-1.0 mm (what the gap does to the regurgitation).",
         "",
         "Extremes (blocked 0.95, stiffness x100 / x0.1 of the normal valve): fsi at the coarse level; paper",
         "columns of the severe / normal case.",
@@ -236,6 +319,12 @@ def _write(jobs: list[tuple[str, float, str]], done: dict[int, Any], zd: dict[st
         "severe):",
         "",
         *summary(jobs, done, zd),
+        "",
+        "Closure of the normal valve (fsi configurations): the backward volume through the annulus before",
+        "the three cusps coapt (q = 0, after the largest opening) and after (the leak of the closed valve);",
+        "the two add up to the RF's backward volume.",
+        "",
+        *closure_table(done),
         "",
         "All runs:",
         "",
