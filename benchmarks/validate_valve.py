@@ -5,9 +5,9 @@ hand-written "Reading" after them is kept). Run:
 ``PYTHONPATH=. nice -n 10 .venv/bin/python benchmarks/validate_valve.py --cache
 benchmarks/data/validate_valve_runs.json`` (defaults ``--configs fsi kinematic-blood fsi-gap0
 --resolutions 2.5 2.0 1.25 1.0 0.8 --jobs 1``; ``--configs kinematic`` adds the first scene; about 60 min
-of one core from an empty cache, the 0.8 mm runs 40 of them). ``--cache FILE`` keeps every finished run
-(a failure as its message) in a JSON file, written after each run, and reuses the runs already in it
-(``--rerun``: run them again);
+of one core from an empty cache on the shared machine, the 0.8 mm runs 33 of them). ``--cache FILE``
+keeps every finished run (a failure as its message) in a JSON file, written after each run, and reuses
+the runs already in it (``--rerun``: run them again);
 ``--cached-only`` writes the doc from the cache without running anything. The runs behind the doc are
 kept in ``benchmarks/data/validate_valve_runs.json``, so
 ``PYTHONPATH=. .venv/bin/python benchmarks/validate_valve.py --cache benchmarks/data/validate_valve_runs.json
