@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol, cast
 
 import numba
 import numpy as np
@@ -118,6 +119,17 @@ class FaceVelocity:
 
 
 Forcing = Callable[[Substep], None]
+
+
+class SparseForcing(Protocol):
+    """A forcing that writes ``f`` only at points it knows (see :meth:`FluidSolver.add_forcing`)."""
+
+    sparse: bool
+
+    def __call__(self, stage: Substep) -> None: ...
+
+    def apply_sparse(self, stage: Substep, tu: np.ndarray, tv: np.ndarray, tw: np.ndarray,
+                     scale: float) -> None: ...
 BoundaryUpdate = Callable[["FluidSolver", float], None]
 PostStep = Callable[["FluidSolver", int, float, float], None]
 FORCING_STAGES = ("predictor", "after_viscous")
@@ -444,7 +456,7 @@ class FluidSolver:
                 target = (d[0], d[1], d[2]) if self._implicit else (u, v, w)
                 if sparse:
                     for forcing in self._forcings:
-                        forcing.apply_sparse(stage, *target, adt)
+                        cast(SparseForcing, forcing).apply_sparse(stage, *target, adt)
                     self._f_dirty = False
                 else:
                     K.add_scaled(*target, f[0], f[1], f[2], adt, nx, ny, nz)
@@ -467,7 +479,7 @@ class FluidSolver:
                     forcing(stage)
                 if sparse:
                     for forcing in self._forcings_after:
-                        forcing.apply_sparse(stage, u, v, w, adt)
+                        cast(SparseForcing, forcing).apply_sparse(stage, u, v, w, adt)
                     self._f_dirty = False
                 else:
                     K.add_scaled(u, v, w, f[0], f[1], f[2], adt, nx, ny, nz)

@@ -258,7 +258,7 @@ class SpringNetwork:
                                    np.zeros((ne, 3)), np.zeros((nh, 4, 3)), np.zeros(nh), np.zeros((n, 3)))
         work, blk, pinv, ek, ed, hg, hk, gv = self._implicit_work
         b0, b1, g0, g1 = INTEGRATORS[self.integrator]
-        lu = _NO_FACTORS
+        lu: tuple[np.ndarray, ...] = _NO_FACTORS
         if self.linear_solver == "factorised":
             key = (1.0 + self.damping_per_s * g1 * dt, b1 * dt * dt)
             if self._factors is None:
