@@ -10,12 +10,14 @@ after them is kept). Run::
 writes the doc from the cache. What runs (all at ``--h`` mm, default 2.5, one thread):
 
 1. stable step: the normal valve (paper geometry and material) with a FIXED fluid step of ``f`` times
-   ``ImmersedMembranes.time_step_estimate(1.0) = sqrt(rho h^3 / k_max)`` for ``f`` in ``--factors`` over
+   ``sqrt(rho h^3 / k_max)`` (k_max the largest small-strain stiffness of an edge with a free node;
+   ``info["dt_membrane_estimate_s"]``) for ``f`` in ``--factors`` over
    the first ``--stability-window`` s of the run (from 5 ms before the 0D opening): runs or SolverDiverged;
 2. full runs (5 ms before the 0D opening to 80 ms after the 0D closure, the 3D levels' window) of the
    network valve, step capped at ``DT_SAFETY`` times the estimate at the current Fung tangent stiffness,
    for the configurations in ``RUNS`` (label, severity, coaptation gap: None = the paper geometry's
-   0.4 mm, "h" = one cell, "h/2"; material scale of ``MembraneMaterial``);
+   0.4 mm, "h" = one cell, "h/2"; material scale of ``MembraneMaterial``; dt_safety), and the
+   ``--fine-runs`` at ``--fine-h`` (default: the normal valve at 1.25 mm, with DT_SAFETY and with 1);
 3. the reduced-order scene (``run_valve_in_root(case, h, **SCENE_OPTIONS)``) for the same cases in the
    same process, as the cost baseline and for the metrics side by side.
 """
@@ -44,13 +46,15 @@ from solver.structure.material import MembraneMaterial
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "validation-valve-network.md"
 BEGIN, END = "<!-- validate_valve_network:begin -->", "<!-- validate_valve_network:end -->"
-#: (label, severity, coaptation gap mm or None for the paper geometry's 0.4 mm, material scale)
-RUNS = (("normal", "normal", None, 1.0), ("normal, gap 1 cell", "normal", "h", 1.0),
-        ("severe", "severe", None, 1.0), ("severe, gap 0.5 cell", "severe", "h/2", 1.0),
-        ("normal, E x 0.1", "normal", None, 0.1),
-        ("normal, E x 0.1, gap 1 cell", "normal", "h", 0.1),
-        ("normal, E x 0.1, gap 0.5 cell", "normal", "h/2", 0.1),
-        ("severe, E x 0.1, gap 0.5 cell", "severe", "h/2", 0.1))
+#: (label, severity, coaptation gap (None: the paper geometry's 0.4 mm; "h", "h/2": one, half a cell),
+#: material scale, dt_safety (None: DT_SAFETY))
+RUNS = (("normal", "normal", None, 1.0, None), ("normal, gap 1 cell", "normal", "h", 1.0, None),
+        ("severe", "severe", None, 1.0, None), ("severe, gap 0.5 cell", "severe", "h/2", 1.0, None),
+        ("normal, E x 0.1", "normal", None, 0.1, None),
+        ("normal, E x 0.1, gap 1 cell", "normal", "h", 0.1, None),
+        ("normal, E x 0.1, gap 0.5 cell", "normal", "h/2", 0.1, None),
+        ("severe, E x 0.1, gap 0.5 cell", "severe", "h/2", 0.1, None),
+        ("normal, dt_safety 1", "normal", None, 1.0, 1.0))
 SNAP_EVERY_S = 0.02
 
 
@@ -118,9 +122,10 @@ def main() -> None:
     ap.add_argument("--h", type=float, default=2.5)
     ap.add_argument("--factors", type=float, nargs="*", default=[1.0, 2.0, 3.0, 4.0, 6.0, 8.0])
     ap.add_argument("--stability-window", type=float, default=0.04)
-    ap.add_argument("--runs", nargs="*", default=None, help="labels of RUNS to do (default all)")
+    ap.add_argument("--runs", nargs="*", default=None,
+                    help="labels of RUNS to do at --h (default: all without their own dt_safety)")
     ap.add_argument("--fine-h", type=float, default=1.25, help="a second grid (0: none) for --fine-runs")
-    ap.add_argument("--fine-runs", nargs="*", default=["normal"])
+    ap.add_argument("--fine-runs", nargs="*", default=["normal", "normal, dt_safety 1"])
     ap.add_argument("--window", type=float, default=None, help="only the first WINDOW s of each full run")
     ap.add_argument("--cache", type=Path, default=None)
     ap.add_argument("--cached-only", action="store_true")
@@ -148,7 +153,7 @@ def main() -> None:
         return float(t[q > 0.0][0])
 
     t0 = time.time()
-    labels = [r[0] for r in RUNS] if a.runs is None else a.runs
+    labels = [r[0] for r in RUNS if r[4] is None] if a.runs is None else a.runs
     grids = [(a.h, labels)] + ([(a.fine_h, a.fine_runs)] if a.fine_h else [])
     if not a.cached_only:
         # 1. stable step
@@ -175,7 +180,7 @@ def main() -> None:
             print(key, out, flush=True)
             save()
         # 2. + 3. full runs and the reduced-order baseline (at --h, and --fine-runs at --fine-h)
-        for h, lab, label, sev, gap, scale in [(hh, ll, *r) for hh, ll in grids for r in RUNS]:
+        for h, lab, label, sev, gap, scale, dts in [(hh, ll, *r) for hh, ll in grids for r in RUNS]:
             if label not in lab:
                 continue
             key = f"network h={h} {label} w={a.window}"
@@ -186,7 +191,8 @@ def main() -> None:
                 try:
                     r = run_network_valve(case, h, window_s=w, zeroD=zeroD(sev),
                                           coaptation_gap_mm=_gap(gap, h),
-                                          material=MembraneMaterial().scaled(scale))
+                                          material=MembraneMaterial().scaled(scale),
+                                          dt_safety=DT_SAFETY if dts is None else dts)
                     cache[key] = {"ok": True, **_summary(r)}
                 except SolverDiverged as e:
                     cache[key] = {"ok": False, "cause": e.cause, "step": e.step, "time_s": e.time_s,
@@ -296,7 +302,7 @@ def write_doc(cache: dict[str, Any], a: Any, grids: list[tuple[float, list[str]]
           ""]
     for h, labels in grids:
         tag = "" if h == a.h else f" (h = {h} mm)"
-        for label, sev, _, _ in RUNS:
+        for label, sev, *_ in RUNS:
             v = cache.get(f"network h={h} {label} w={a.window}")
             b = cache.get(f"reduced h={h} {sev} w={a.window}")
             if label in labels and v and b and v["ok"]:

@@ -40,7 +40,9 @@ same cost per step). **With the paper's geometry the valve does not open at this
 coaptation gap is 0.16 cells, the three free edges move with one interpolated velocity and the cusps inflate
 as one closed dome (forward volume 1.8 mL against 71 mL). A coaptation gap of a cell (``coaptation_gap_mm``)
 lets them start to open but the paper material then blows up at a commissure (strain 1, t = 0.295 s); softer
-leaflets (E x 0.1) open (GOA 0.7-0.77 of the annulus) and do not seal within 80 ms (RF 10-19 %).
+leaflets (E x 0.1) open (GOA 0.7-0.77 of the annulus) and do not seal within 80 ms (RF 10-19 %). At 1.25 mm
+(gap 0.32 cells) the paper valve bursts open at a 57 mmHg drop (GOA 0.57 of the annulus) and, with
+``dt_safety=1`` (2 diverged), closes and seals (RF 1.8 %), with pressure spikes; 3.9 s per simulated ms.
 
 Outputs (as the scene where the quantity is the same): geometric orifice area over time (projection of the
 current cusp triangles, :func:`geometric_orifice_area`, every ``goa_every_s``), peak jet velocity (max |u|
