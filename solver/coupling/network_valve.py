@@ -267,7 +267,8 @@ def run_network_valve(case: Case, h_mm: float = 2.5, progress: ProgressFn | None
     fluid.time_s = t_start
     # the membranes' force first, then the direct forcing of the root and the frozen bands honours it
     membranes.attach(fluid)
-    bodies: list[Body] = [RigidBody(root_mesh)] + [RigidBody(s) for s in strips]
+    bodies: list[Body] = [RigidBody(root_mesh)]
+    bodies += [RigidBody(s) for s in strips]
     ib = ImmersedBoundary(box, bodies, iterations=IB_ITERATIONS, density_kg_per_m3=RHO_BLOOD)
     ib.attach(fluid, scheme="predictor")
     loop.attach(fluid, mask)
@@ -284,9 +285,10 @@ def run_network_valve(case: Case, h_mm: float = 2.5, progress: ProgressFn | None
     ann_mask = (np.hypot(XW, YW) < R).astype(float) * (box.spacing[0] * box.spacing[1])
     lo = np.asarray(box.origin) + 0.5 * h
     hi = np.asarray(box.origin) + np.asarray(box.lengths) - 0.5 * h
-    keys = ("t_s", "dt_s", "Q_mL_per_s", "Q_annulus_mL_per_s", "jet_m_per_s", "jet_axial_m_per_s",
-            "p_lv_mmHg", "p_ao_mmHg", "p_lv_loop_mmHg", "p_ao_loop_mmHg", "node_speed_max_m_per_s",
-            "edge_strain_max", "elastic_energy_J", "dt_cap_s")
+    keys: tuple[str, ...] = ("t_s", "dt_s", "Q_mL_per_s", "Q_annulus_mL_per_s", "jet_m_per_s",
+                             "jet_axial_m_per_s", "p_lv_mmHg", "p_ao_mmHg", "p_lv_loop_mmHg",
+                             "p_ao_loop_mmHg",
+                             "node_speed_max_m_per_s", "edge_strain_max", "elastic_energy_J", "dt_cap_s")
     keys += tuple(f"free_edge_dz_mm_{k}" for k in range(3))
     rec: dict[str, list[float]] = {k: [] for k in keys}
     goa_rec: dict[str, list[float]] = {"t_s": [], "goa_cm2": []}
