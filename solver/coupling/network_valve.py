@@ -68,26 +68,27 @@ import numpy as np
 
 from solver.case import Case
 from solver.coupling.fsi import ImmersedMembranes
+from solver.coupling.root_scene import (
+    build_root_scene,
+    exterior_forcing,
+    inflow_mask,
+    lumped_loop,
+    probes,
+    trilinear_centres,
+)
 from solver.coupling.valve_in_root import (
     IB_ITERATIONS,
     LEAFLET_MARKERS,
     MMHG,
     NU_BLOOD,
     RHO_BLOOD,
-    _root_parameters,
-    _trilinear_centres,
 )
 from solver.errors import Cancelled, InputError, SolverDiverged
-from solver.fluid import FluidParameters, FluidSolver, Substep, TimeStepping
+from solver.fluid import FluidParameters, FluidSolver, TimeStepping
 from solver.geometry import (
-    LeafletParameters,
-    Stenosis,
-    aortic_leaflets,
-    aortic_root_mesh,
     geometric_orifice_area,
     open_configuration,
 )
-from solver.grid import Box, Inflow, Open, Wall
 from solver.ib import Body, ImmersedBoundary, LoadEvaluator, RigidBody
 from solver.ib import kernels as IK
 from solver.metrics.flow3d import wss_summary
@@ -199,21 +200,10 @@ def run_network_valve(case: Case, h_mm: float = 2.5, progress: ProgressFn | None
     t_peak = float(t0d[i_peak])
 
     # ---- geometry and networks ----------------------------------------------------------------
-    h = 1e-3 * float(h_mm)
-    root = _root_parameters(h_mm)
-    lp = (LeafletParameters() if coaptation_gap_mm is None
-          else LeafletParameters(coaptation_gap_mm=coaptation_gap_mm))
-    bf = case.resolved_blocked_fraction
-    n_s = max(9, int(math.ceil(20e-3 / (marker_cells * h))) + 1)
-    n_t = max(6, int(math.ceil(12e-3 / (marker_cells * h))) + 1)
-    leaflets = aortic_leaflets(root, lp, Stenosis(blocked_fraction=bf), n_s=n_s, n_t=n_t)
-    root_mesh = aortic_root_mesh(root, spacing_mm=0.8 * h_mm)
-    z0, z1 = root.z_range_m()
-    R = root.annulus_radius_m
-    r_max = float(np.hypot(root_mesh.nodes[:, 0], root_mesh.nodes[:, 1]).max())
-    nxy = int(math.ceil((r_max + h) / h))
-    W = nxy * h
-    nz = int(math.ceil((z1 - z0) / h))
+    scene = build_root_scene(case, h_mm, marker_cells, coaptation_gap_mm)
+    h, root, lp, leaflets = scene.h, scene.root, scene.leaflet_parameters, scene.leaflets
+    root_mesh = scene.root_mesh
+    n_s, n_t, z0, z1, R, box = scene.n_s, scene.n_t, scene.z0, scene.z1, scene.annulus_radius_m, scene.box
     mat = material or MembraneMaterial()
     nets = [SpringNetwork(lf.mesh, mat, lf.thickness_m, fibre_direction=lf.fibre, clamped=lf.clamped,
                           stiffness_factor=case.stiffness_scale) for lf in leaflets]
@@ -222,9 +212,6 @@ def run_network_valve(case: Case, h_mm: float = 2.5, progress: ProgressFn | None
     free_edge = _free_edge(n_s, n_t)
 
     # ---- fluid ----------------------------------------------------------------------------------
-    box = Box((2 * nxy, 2 * nxy, nz), (2 * W, 2 * W, nz * h),
-              {"z-": Inflow(normal_velocity=0.0), "z+": Open(), "x": Wall(), "y": Wall()},
-              origin=(-W, -W, z0))
     membranes = ImmersedMembranes(box, nets, RHO_BLOOD)
     # the membranes' explicit limit sqrt(rho h^3 / k) over the edges with a free node (edges between two
     # clamped nodes exert no force on the fluid), k the Fung tangent stiffness at the current strain
@@ -243,27 +230,10 @@ def run_network_valve(case: Case, h_mm: float = 2.5, progress: ProgressFn | None
     params = FluidParameters(kinematic_viscosity_m2_per_s=float(viscosity_m2_per_s),
                              density_kg_per_m3=RHO_BLOOD)
     fluid = FluidSolver(box, params, stepping, threads=threads, planner_effort="FFTW_ESTIMATE")
-    inflow_face = fluid.face_velocity("z-")
-    X, Y = inflow_face.coordinates(2)
-    mask = (np.hypot(X, Y) < R - 0.5 * h).astype(float)
-
-    from solver.coupling.lumped import SystolicLoop, domain_inertance_from_cells
-    XC_, YC_, ZC_ = np.meshgrid(*(box.centres(a) for a in range(3)), indexing="ij")
-    inside = np.hypot(XC_, YC_) < root.wall_radius_m(np.arctan2(YC_, XC_), np.clip(ZC_, z0, z1))
-    loop = SystolicLoop.from_case(case, t_start, zeroD=zeroD,
-                                  domain_inertance=domain_inertance_from_cells(inside, box.spacing))
+    mask = inflow_mask(scene, fluid)
+    loop = lumped_loop(case, scene, t_start, zeroD)
     # the fluid outside the root is not part of the scene (as valve_in_root: u = 0 more than a cell out)
-    outside = []
-    for name in "uvw":
-        Xp, Yp, Zp = np.meshgrid(*(box.padded_coordinates(name, a) for a in range(3)), indexing="ij")
-        r_wall = root.wall_radius_m(np.arctan2(Yp, Xp), np.clip(Zp, z0, z1))
-        outside.append(np.hypot(Xp, Yp) > r_wall + h)
-
-    def exterior(stage: Substep) -> None:
-        for m, u, f in zip(outside, (stage.u, stage.v, stage.w), (stage.fx, stage.fy, stage.fz), strict=True):
-            f[m] = -u[m] / stage.dt_substep_s
-
-    fluid.add_forcing(exterior)
+    fluid.add_forcing(exterior_forcing(scene))
     fluid.time_s = t_start
     # the membranes' force first, then the direct forcing of the root and the frozen bands honours it
     membranes.attach(fluid)
@@ -274,12 +244,8 @@ def run_network_valve(case: Case, h_mm: float = 2.5, progress: ProgressFn | None
     loop.attach(fluid, mask)
 
     # ---- sampling -------------------------------------------------------------------------------
-    xc, yc, zc = (box.centres(a) for a in range(3))
-    XC, YC, ZC = np.meshgrid(xc, yc, zc, indexing="ij")
-    z_stj = 1e-3 * root.sinus_height_mm
-    jet_region = (np.hypot(XC, YC) < R) & (ZC >= 0.0) & (ZC <= z_stj)
-    p_lv_at = np.array([0.0, 0.0, 0.5 * z0])
-    p_ao_at = np.array([0.0, 0.0, z_stj + (z1 - z_stj) / 3.0])
+    pr = probes(scene)
+    jet_region, p_lv_at, p_ao_at = pr.jet_region, pr.p_lv_at, pr.p_ao_at
     k_ann = int(np.argmin(np.abs(box.padded_coordinates("w", 2))))
     XW, YW = np.meshgrid(box.padded_coordinates("w", 0), box.padded_coordinates("w", 1), indexing="ij")
     ann_mask = (np.hypot(XW, YW) < R).astype(float) * (box.spacing[0] * box.spacing[1])
@@ -364,8 +330,8 @@ def run_network_valve(case: Case, h_mm: float = 2.5, progress: ProgressFn | None
         w = P["w"]
         w_axial = 0.5 * (w[1:-1, 1:-1, :-2] + w[1:-1, 1:-1, 1:-1])
         rec["jet_axial_m_per_s"].append(float(w_axial[jet_region].max()))
-        rec["p_lv_mmHg"].append(RHO_BLOOD * _trilinear_centres(p, box, p_lv_at) / MMHG)
-        rec["p_ao_mmHg"].append(RHO_BLOOD * _trilinear_centres(p, box, p_ao_at) / MMHG)
+        rec["p_lv_mmHg"].append(RHO_BLOOD * trilinear_centres(p, box, p_lv_at) / MMHG)
+        rec["p_ao_mmHg"].append(RHO_BLOOD * trilinear_centres(p, box, p_ao_at) / MMHG)
         rec["p_lv_loop_mmHg"].append(loop.p_lv_Pa / MMHG)
         rec["p_ao_loop_mmHg"].append(loop.p_ao_Pa / MMHG)
         rec["node_speed_max_m_per_s"].append(vmax)
@@ -478,7 +444,8 @@ def run_network_valve(case: Case, h_mm: float = 2.5, progress: ProgressFn | None
                    "clamped": [n.clamped.copy() for n in nets]},
         "info": {"h_mm": float(h_mm), "cells": box.cells, "steps": fluid.step_count,
                  "nodes": sum(n.mesh.n_nodes for n in nets), "window_s": (t_start, t_end),
-                 "t_peak_s": t_peak, "blocked_fraction": bf, "band_t": leaflets[0].band_t,
+                 "t_peak_s": t_peak, "blocked_fraction": case.resolved_blocked_fraction,
+                 "band_t": leaflets[0].band_t,
                  "dt_membrane_estimate_s": dt_membrane, "dt_cap_s": dt_cap, "dt_fixed_s": dt_s,
                  "dt_cap_min_s": float(np.min(arr["dt_cap_s"])),
                  "k_max_N_per_m": max(float(k.max()) for k in k_free),

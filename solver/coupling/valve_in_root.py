@@ -74,18 +74,21 @@ import numpy as np
 
 from solver.case import Case
 from solver.coupling.cusps import Cusp, leaflet_properties
+from solver.coupling.root_scene import (
+    build_root_scene,
+    exterior_forcing,
+    inflow_mask,
+    lumped_loop,
+    probes,
+    root_parameters,
+    trilinear_centres,
+)
 from solver.errors import Cancelled, InputError, SolverDiverged
-from solver.fluid import FluidParameters, FluidSolver, Substep, TimeStepping
+from solver.fluid import FluidParameters, FluidSolver, TimeStepping
 from solver.geometry import (
-    AorticRootParameters,
-    LeafletParameters,
-    Stenosis,
-    aortic_leaflets,
-    aortic_root_mesh,
     geometric_orifice_area,
     open_configuration,
 )
-from solver.grid import Box, Inflow, Open, Wall
 from solver.ib import Body, ImmersedBoundary, LoadEvaluator, PrescribedBody, RigidBody
 from solver.metrics.flow3d import wss_summary
 from solver.structure.material import MembraneMaterial
@@ -129,10 +132,7 @@ ProgressFn = Callable[[float, str], None]
 CancelFn = Callable[[], bool]
 
 
-def _root_parameters(resolution_mm: float) -> AorticRootParameters:
-    # a short LVOT and ascending aorta keep the box small (the probes sit inside them)
-    return AorticRootParameters(lvot_length_mm=max(8.0, 3 * resolution_mm),
-                                ascending_length_mm=max(12.0, 5 * resolution_mm))
+_root_parameters = root_parameters  # former private names, kept for callers
 
 
 def _zeta_series(t: np.ndarray, zeta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -159,20 +159,7 @@ class _Cusp:
         return self._x, self._v
 
 
-def _trilinear_centres(p: np.ndarray, box: Box, point: np.ndarray) -> float:
-    """Trilinear interpolation of a padded cell-centred field (centre of padded index i at
-    origin + (i - 1/2) h)."""
-    h = np.asarray(box.spacing)
-    g = (point - np.asarray(box.origin)) / h + 0.5
-    i0 = np.clip(np.floor(g).astype(int), 0, np.asarray(p.shape) - 2)
-    f = g - i0
-    val = 0.0
-    for di in (0, 1):
-        for dj in (0, 1):
-            for dk in (0, 1):
-                w = ((f[0] if di else 1 - f[0]) * (f[1] if dj else 1 - f[1]) * (f[2] if dk else 1 - f[2]))
-                val += w * p[i0[0] + di, i0[1] + dj, i0[2] + dk]
-    return float(val)
+_trilinear_centres = trilinear_centres
 
 
 def run_valve_in_root(case: Case, resolution_mm: float = 2.0, progress: ProgressFn | None = None,
@@ -289,21 +276,9 @@ def run_valve_in_root(case: Case, resolution_mm: float = 2.0, progress: Progress
               else float(viscosity_m2_per_s))
     if not (math.isfinite(nu_eff) and nu_eff > 0.0):
         raise InputError("viscosity_m2_per_s must be a positive number.", field="viscosity_m2_per_s")
-    root = _root_parameters(resolution_mm)
-    lp = (LeafletParameters() if coaptation_gap_mm is None
-          else LeafletParameters(coaptation_gap_mm=float(coaptation_gap_mm)))
-    bf = case.resolved_blocked_fraction
-    n_s = max(9, int(math.ceil(20e-3 / (LEAFLET_MARKERS * h))) + 1)
-    n_t = max(6, int(math.ceil(12e-3 / (LEAFLET_MARKERS * h))) + 1)
-    cusp_leaflets = aortic_leaflets(root, lp, Stenosis(blocked_fraction=bf), n_s=n_s, n_t=n_t)
-    root_mesh = aortic_root_mesh(root, spacing_mm=0.8 * resolution_mm)
-    z0, z1 = root.z_range_m()
-    R = root.annulus_radius_m
-    r_max = float(np.hypot(root_mesh.nodes[:, 0], root_mesh.nodes[:, 1]).max())
-    nxy = int(math.ceil((r_max + h) / h))
-    W = nxy * h
-    nz = int(math.ceil((z1 - z0) / h))
-    Lz = nz * h  # the root tube spans [z0, z1] inside the box [z0, z0 + Lz]
+    scene = build_root_scene(case, resolution_mm, LEAFLET_MARKERS, coaptation_gap_mm)
+    root, lp, cusp_leaflets, root_mesh = scene.root, scene.leaflet_parameters, scene.leaflets, scene.root_mesh
+    n_s, n_t, R, box = scene.n_s, scene.n_t, scene.annulus_radius_m, scene.box
     cusps: list[Any] = []
     material = MembraneMaterial()
     for k, lf in enumerate(cusp_leaflets):
@@ -323,9 +298,6 @@ def run_valve_in_root(case: Case, resolution_mm: float = 2.0, progress: Progress
             cusps.append(_Cusp(lf.mesh.nodes.copy(), opened, t0d, zeta, dzeta))
 
     # ---- fluid --------------------------------------------------------------------------------
-    box = Box((2 * nxy, 2 * nxy, nz), (2 * W, 2 * W, Lz),
-              {"z-": Inflow(normal_velocity=0.0), "z+": Open(), "x": Wall(), "y": Wall()},
-              origin=(-W, -W, z0))
     # cap the step by the expected jet speed (peak flow through the open orifice) and the cusps' speed:
     # the adaptive step alone would take a huge first step from rest at the opening
     q_ref = float(np.max(Q0d[fwd]))
@@ -341,8 +313,7 @@ def run_valve_in_root(case: Case, resolution_mm: float = 2.0, progress: Progress
     params = FluidParameters(kinematic_viscosity_m2_per_s=nu_eff, density_kg_per_m3=RHO_BLOOD)
     fluid = FluidSolver(box, params, stepping, threads=threads, planner_effort="FFTW_ESTIMATE")
     inflow_face = fluid.face_velocity("z-")
-    X, Y = inflow_face.coordinates(2)
-    mask = (np.hypot(X, Y) < R - 0.5 * h).astype(float)
+    mask = inflow_mask(scene, fluid)
     plug_area = float(mask.sum()) * box.spacing[0] * box.spacing[1]
 
     def boundary(fl: FluidSolver, time_s: float) -> None:
@@ -351,27 +322,11 @@ def run_valve_in_root(case: Case, resolution_mm: float = 2.0, progress: Progress
 
     loop = None
     if lumped:
-        from solver.coupling.lumped import SystolicLoop, domain_inertance_from_cells
-        XC_, YC_, ZC_ = np.meshgrid(*(box.centres(a) for a in range(3)), indexing="ij")
-        inside = np.hypot(XC_, YC_) < root.wall_radius_m(np.arctan2(YC_, XC_), np.clip(ZC_, z0, z1))
-        loop = SystolicLoop.from_case(case, t_start, zeroD=zeroD,
-                                      domain_inertance=domain_inertance_from_cells(inside, box.spacing))
+        loop = lumped_loop(case, scene, t_start, zeroD)
     else:
         fluid.add_boundary_update(boundary)
-    # the fluid outside the root is not part of the scene: direct forcing u = 0 on the staggered points
-    # more than one cell outside the wall (registered before the IB, so u* = 0 there exactly), which also
-    # stops the diffuse IB wall from leaking the LV pressure into a bypass around the valve
-    outside = []
-    for name in "uvw":
-        Xp, Yp, Zp = np.meshgrid(*(box.padded_coordinates(name, a) for a in range(3)), indexing="ij")
-        r_wall = root.wall_radius_m(np.arctan2(Yp, Xp), np.clip(Zp, z0, z1))
-        outside.append(np.hypot(Xp, Yp) > r_wall + h)
-
-    def exterior(stage: Substep) -> None:
-        for m, u, f in zip(outside, (stage.u, stage.v, stage.w), (stage.fx, stage.fy, stage.fz), strict=True):
-            f[m] = -u[m] / stage.dt_substep_s
-
-    fluid.add_forcing(exterior)
+    # the fluid outside the root is not part of the scene (registered before the IB)
+    fluid.add_forcing(exterior_forcing(scene))
     bodies: list[Body] = [RigidBody(root_mesh)]
     bodies += [PrescribedBody(lf.mesh, c) for lf, c in zip(cusp_leaflets, cusps, strict=True)]
     ib = ImmersedBoundary(box, bodies, iterations=IB_ITERATIONS, density_kg_per_m3=RHO_BLOOD)
@@ -408,12 +363,8 @@ def run_valve_in_root(case: Case, resolution_mm: float = 2.0, progress: Progress
         fluid.add_post_step(fsi_update)
 
     # ---- sampling -----------------------------------------------------------------------------
-    xc, yc, zc = (box.centres(a) for a in range(3))
-    XC, YC, ZC = np.meshgrid(xc, yc, zc, indexing="ij")
-    z_stj = 1e-3 * root.sinus_height_mm
-    jet_region = (np.hypot(XC, YC) < R) & (ZC >= 0.0) & (ZC <= z_stj)
-    p_lv_at = np.array([0.0, 0.0, 0.5 * z0])
-    p_ao_at = np.array([0.0, 0.0, z_stj + (z1 - z_stj) / 3.0])
+    pr = probes(scene)
+    jet_region, p_lv_at, p_ao_at = pr.jet_region, pr.p_lv_at, pr.p_ao_at
     rec: dict[str, list[float]] = {k: [] for k in ("t_s", "dt_s", "Q_mL_per_s", "zeta", "jet_m_per_s",
                                                    "jet_axial_m_per_s", "p_lv_mmHg", "p_ao_mmHg", "opening",
                                                    "Q_annulus_mL_per_s", "p_ao_0d_mmHg", "p_lv_0d_mmHg")}
@@ -600,7 +551,7 @@ def run_valve_in_root(case: Case, resolution_mm: float = 2.0, progress: Progress
                    "aorta_nodes_m": root_mesh.nodes.copy(), "aorta_faces": root_mesh.faces.copy()},
         "info": {"resolution_mm": float(resolution_mm), "cells": box.cells, "steps": fluid.step_count,
                  "markers": ib.markers.n, "window_s": (t_start, t_end), "t_peak_s": t_peak,
-                 "blocked_fraction": bf, "viscosity_m2_per_s": nu_eff,
+                 "blocked_fraction": case.resolved_blocked_fraction, "viscosity_m2_per_s": nu_eff,
                  "v_ref_m_per_s": v_ref, "band_t": cusp_leaflets[0].band_t,
                  "wall_s": time.perf_counter() - wall0,
                  "leaflets": (FSI_LABEL if fsi else
