@@ -52,10 +52,10 @@ def _axis(g, n, periodic):
     w2 = _spline(abs(r2) / 1.5)
     s = w0 + w1 + w2
     i0, i1, i2 = c0 - 1, c0, c0 + 1
-    if periodic != 0:
-        i0 = (i0 - 1) % n + 1
-        i1 = (i1 - 1) % n + 1
-        i2 = (i2 - 1) % n + 1
+    if periodic != 0:  # one integer modulo per axis
+        i1 = (c0 - 1) % n + 1
+        i0 = i1 - 1 if i1 > 1 else n
+        i2 = i1 + 1 if i1 < n else 1
     if not s > 0.0:
         return i0, i1, i2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2
     a0, a1, a2 = w0 / s, w1 / s, w2 / s
@@ -203,38 +203,8 @@ def compact_stencil(idx, out):
 
 
 @njit(cache=True, inline="always")
-def _axis9(g, n, periodic):
-    """:func:`_axis` with one integer modulo per axis instead of three (the same indices and
-    weights)."""
-    c0 = int(math.floor(g + 0.5))
-    if periodic == 0:
-        c0 = min(max(c0, 1), n)
-    r0 = c0 - 1 - g
-    r1 = r0 + 1.0
-    r2 = r0 + 2.0
-    w0 = _spline(abs(r0) / 1.5)
-    w1 = _spline(abs(r1) / 1.5)
-    w2 = _spline(abs(r2) / 1.5)
-    s = w0 + w1 + w2
-    i0, i1, i2 = c0 - 1, c0, c0 + 1
-    if periodic != 0:
-        i1 = (c0 - 1) % n + 1
-        i0 = i1 - 1 if i1 > 1 else n
-        i2 = i1 + 1 if i1 < n else 1
-    if not s > 0.0:
-        return i0, i1, i2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2
-    a0, a1, a2 = w0 / s, w1 / s, w2 / s
-    mean = a0 * r0 + a1 * r1 + a2 * r2
-    d0, d1, d2 = r0 - mean, r1 - mean, r2 - mean
-    var = a0 * d0 * d0 + a1 * d1 * d1 + a2 * d2 * d2
-    if not var > 1e-14:
-        return i0, i1, i2, a0, a1, a2, 0.0, 0.0, 0.0, mean, 1
-    return i0, i1, i2, a0, a1, a2, d0 / var, d1 / var, d2 / var, mean, 0
-
-
-@njit(cache=True, inline="always")
 def _fill9(m, st, phi, xa, ya, za):
-    """Row m of :func:`mls_stencil9` from the three axes' :func:`_axis9` results."""
+    """Row m of :func:`mls_stencil9` from the three axes' :func:`_axis` results."""
     ix0, ix1, ix2, ax0, ax1, ax2, bx0, bx1, bx2, mx, sx = xa
     iy0, iy1, iy2, ay0, ay1, ay2, by0, by1, by2, my, sy = ya
     iz0, iz1, iz2, az0, az1, az2, bz0, bz1, bz2, mz, sz = za
@@ -269,8 +239,8 @@ def mls_stencil9(X, origin, h, n, offset, periodic, st, phi):
         gx = (X[m, 0] - origin[0]) / h[0] + offset[0]
         gy = (X[m, 1] - origin[1]) / h[1] + offset[1]
         gz = (X[m, 2] - origin[2]) / h[2] + offset[2]
-        _fill9(m, st, phi, _axis9(gx, n[0], periodic[0]), _axis9(gy, n[1], periodic[1]),
-               _axis9(gz, n[2], periodic[2]))
+        _fill9(m, st, phi, _axis(gx, n[0], periodic[0]), _axis(gy, n[1], periodic[1]),
+               _axis(gz, n[2], periodic[2]))
 
 
 @njit(cache=True, parallel=True)
@@ -282,12 +252,12 @@ def mls_stencil9_uvw(X, origin, h, n, periodic, st_u, phi_u, st_v, phi_v, st_w, 
         tx = (X[m, 0] - origin[0]) / h[0]
         ty = (X[m, 1] - origin[1]) / h[1]
         tz = (X[m, 2] - origin[2]) / h[2]
-        xf = _axis9(tx + 0.0, n[0], periodic[0])
-        xc = _axis9(tx + 0.5, n[0], periodic[0])
-        yf = _axis9(ty + 0.0, n[1], periodic[1])
-        yc = _axis9(ty + 0.5, n[1], periodic[1])
-        zf = _axis9(tz + 0.0, n[2], periodic[2])
-        zc = _axis9(tz + 0.5, n[2], periodic[2])
+        xf = _axis(tx + 0.0, n[0], periodic[0])
+        xc = _axis(tx + 0.5, n[0], periodic[0])
+        yf = _axis(ty + 0.0, n[1], periodic[1])
+        yc = _axis(ty + 0.5, n[1], periodic[1])
+        zf = _axis(tz + 0.0, n[2], periodic[2])
+        zc = _axis(tz + 0.5, n[2], periodic[2])
         _fill9(m, st_u, phi_u, xf, yc, zc)
         _fill9(m, st_v, phi_v, xc, yf, zc)
         _fill9(m, st_w, phi_w, xc, yc, zf)
