@@ -80,7 +80,6 @@ from solver.coupling.root_scene import (
     inflow_mask,
     lumped_loop,
     probes,
-    root_parameters,
     trilinear_centres,
 )
 from solver.errors import Cancelled, InputError, SolverDiverged
@@ -132,9 +131,6 @@ ProgressFn = Callable[[float, str], None]
 CancelFn = Callable[[], bool]
 
 
-_root_parameters = root_parameters  # former private names, kept for callers
-
-
 def _zeta_series(t: np.ndarray, zeta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     z = np.clip(np.asarray(zeta, float), 0.0, 1.0)
     return z, np.gradient(z, t)
@@ -159,7 +155,6 @@ class _Cusp:
         return self._x, self._v
 
 
-_trilinear_centres = trilinear_centres
 
 
 def run_valve_in_root(case: Case, resolution_mm: float = 2.0, progress: ProgressFn | None = None,
@@ -411,8 +406,8 @@ def run_valve_in_root(case: Case, resolution_mm: float = 2.0, progress: Progress
         rec["zeta"].append(float(np.interp(time_s, t0d, zeta)))
         rec["jet_m_per_s"].append(float(speed[jet_region].max()))
         rec["jet_axial_m_per_s"].append(float(wc_axial(fl)[jet_region].max()))
-        rec["p_lv_mmHg"].append(RHO_BLOOD * _trilinear_centres(p, box, p_lv_at) / MMHG)
-        rec["p_ao_mmHg"].append(RHO_BLOOD * _trilinear_centres(p, box, p_ao_at) / MMHG)
+        rec["p_lv_mmHg"].append(RHO_BLOOD * trilinear_centres(p, box, p_lv_at) / MMHG)
+        rec["p_ao_mmHg"].append(RHO_BLOOD * trilinear_centres(p, box, p_ao_at) / MMHG)
         rec["p_ao_0d_mmHg"].append(pao_now)
         rec["p_lv_0d_mmHg"].append(plv_now)
         rec["Q_annulus_mL_per_s"].append(float(np.sum(fl.padded["w"][:, :, k_ann] * ann_mask)) * 1e6)
