@@ -376,12 +376,13 @@ def stiffness_product(p, out, edges, ek, ed, hinges, hg, hk, gv, kvc):
 @njit(cache=True)
 def _precondition(r, z, inv_mass, pinv, lu):
     """``z = P r``: the inverse 3 x 3 node blocks ``pinv`` if ``lu[0]`` is empty, else the sparse LU
-    factors ``lu`` of an assembled ``J`` (:func:`solver.structure.linear.apply_lu`); 0 on clamped nodes."""
+    factors ``lu`` of an assembled ``J`` (:func:`solver.structure.linear.apply_lu`, whose tuple it is:
+    ``lu[0]`` empty means none); 0 on clamped nodes."""
     if lu[0].shape[0] == 0:
         for i in range(r.shape[0]):
             _apply_block(pinv, r, z, i)
         return
-    apply_lu(r, z, lu[0], lu[1], lu[2], lu[3], lu[4], lu[5])
+    apply_lu(r, z, lu)
     for i in range(r.shape[0]):
         if inv_mass[i] <= 0.0:
             for k in range(3):

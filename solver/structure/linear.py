@@ -117,12 +117,20 @@ def assemble_blocks(data, diag, edge_ij, edge_ji, hinge, row, col, edges, ek, ed
                 data[b, r, r] += mcoef * mass[i]
 
 
+#: the factors' tuple when there are none (:func:`solver.structure.kernels._precondition` tests
+#: ``lu[0]`` for emptiness): the same types as :attr:`FactorisedPreconditioner.arrays`
+NO_FACTORS = (np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros((0, 3, 3), np.float32),
+              np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros((0, 3)))
+
+
 @njit(cache=True)
-def apply_lu(r, z, lp, li, lx, d, order, tmp):
+def apply_lu(r, z, lu):
     """``z = J0^-1 r`` (r, z (N, 3)) with the factors of ``P J0 P^T = L D L^T``, ``P`` a node permutation
     (new node ``a`` is node ``order[a]``) and ``L`` (unit lower) stored by 3 x 3 node blocks: block-CSR
     ``lp`` (N + 1), ``li`` (B,), ``lx`` (B, 3, 3), the diagonal block (unit lower) last in each block row;
-    ``d`` (N, 3) the diagonal of ``D``. ``tmp`` (N, 3) scratch."""
+    ``d`` (N, 3) the diagonal of ``D``. ``tmp`` (N, 3) scratch. ``lu = (lp, li, lx, d, order, tmp)``
+    (:attr:`FactorisedPreconditioner.arrays`)."""
+    lp, li, lx, d, order, tmp = lu
     n = lp.shape[0] - 1
     for a in range(n):
         o = order[a]

@@ -29,7 +29,7 @@ import numpy as np
 
 from solver.errors import InputError, SolverDiverged
 from solver.structure import kernels as K
-from solver.structure.linear import FactorisedPreconditioner
+from solver.structure.linear import NO_FACTORS, FactorisedPreconditioner
 from solver.structure.material import POISSON_RATIO_NETWORK, MembraneMaterial
 from solver.structure.mesh import TriangleMesh, enclosed_volume, face_geometry
 
@@ -38,8 +38,6 @@ INTEGRATORS = {"verlet": (0.0, 0.0, 0.0, 0.0), "implicit": (0.0, 1.0, 0.0, 1.0),
                "trapezoidal": (0.25, 0.25, 0.5, 0.5)}
 #: preconditioners of the implicit integrators' CG (``SpringNetwork(linear_solver=...)``)
 LINEAR_SOLVERS = ("cg", "factorised")
-_NO_FACTORS = (np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros((0, 3, 3), np.float32),
-               np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros((0, 3)))
 
 
 class SpringNetwork:
@@ -258,7 +256,7 @@ class SpringNetwork:
                                    np.zeros((ne, 3)), np.zeros((nh, 4, 3)), np.zeros(nh), np.zeros((n, 3)))
         work, blk, pinv, ek, ed, hg, hk, gv = self._implicit_work
         b0, b1, g0, g1 = INTEGRATORS[self.integrator]
-        lu: tuple[np.ndarray, ...] = _NO_FACTORS
+        lu: tuple[np.ndarray, ...] = NO_FACTORS
         if self.linear_solver == "factorised":
             key = (1.0 + self.damping_per_s * g1 * dt, b1 * dt * dt)
             if self._factors is None:
@@ -274,7 +272,7 @@ class SpringNetwork:
                     self._factors.arrays = None
                     self._factors.key = (math.nan, math.nan)
                 self._refactor = False
-            lu = self._factors.arrays if self._factors.arrays is not None else _NO_FACTORS
+            lu = self._factors.arrays if self._factors.arrays is not None else NO_FACTORS
         self.energy_J = K.implicit_step(self.x, self.v, self.a, self.f, self.f_ext, self.mass_kg,
                                         self._inv_mass, self.damping_per_s, dt, b0, b1, g0, g1,
                                         self.newton_iterations,

@@ -72,7 +72,7 @@ def test_assembled_system_is_the_matrix_free_one(make):
         assert col[c, 1] == net.mass_kg[c] and np.count_nonzero(col) == 1
     r = rng.standard_normal(x.shape)
     z = np.zeros_like(r)
-    apply_lu(r, z, *pre.arrays)
+    apply_lu(r, z, pre.arrays)
     assert np.linalg.norm(J @ z.ravel() - r.ravel()) < 1e-5 * np.linalg.norm(r)  # float32 factors
 
 
