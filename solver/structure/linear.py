@@ -11,8 +11,9 @@ nodes are the identity (scaled by the node mass), which the CG never sees (it wo
 The sparsity pattern is fixed by the mesh (node pairs of the edges and of the hinges' opposite nodes)
 and built once (:class:`TangentPattern`); only the values change (:func:`assemble_blocks`).
 :class:`FactorisedPreconditioner` factorises ``J`` with SuperLU (``scipy.sparse.linalg.splu``, symmetric
-mode, a minimum-degree ordering of the node graph, no pivoting: ``J`` is symmetric positive definite) and
-hands the factors to the Numba CG as 3 x 3 blocks of ``L`` in ``J = L D L^T`` (:func:`apply_lu`), so
+mode, a METIS nested-dissection ordering of the node graph (``pymetis``), no pivoting: ``J`` is symmetric
+positive definite) and hands the factors to the Numba CG as the supernodes of ``L`` in ``J = L D L^T``
+(runs of nodes whose columns share their rows below, each a dense float32 panel: :func:`apply_lu`), so
 the whole Newton step stays in one kernel. A factorisation of a former step's ``J`` is the exact
 inverse of a nearby matrix: the CG on the current system then needs one or two iterations, and the
 factorisation is redone only when it needs more (``SpringNetwork(refactor_iterations=...)``).
@@ -21,6 +22,7 @@ factorisation is redone only when it needs more (``SpringNetwork(refactor_iterat
 from __future__ import annotations
 
 import numpy as np
+import pymetis
 import scipy.sparse as sp
 from numba import njit
 from scipy.sparse.linalg import splu
@@ -119,64 +121,163 @@ def assemble_blocks(data, diag, edge_ij, edge_ji, hinge, row, col, edges, ek, ed
 
 #: the factors' tuple when there are none (:func:`solver.structure.kernels._precondition` tests
 #: ``lu[0]`` for emptiness): the same types as :attr:`FactorisedPreconditioner.arrays`
-NO_FACTORS = (np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros((0, 3, 3), np.float32),
-              np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros((0, 3)))
+NO_FACTORS = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0, np.int64),
+              np.zeros(0, np.float32), np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros((0, 3)))
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def apply_lu(r, z, lu):
     """``z = J0^-1 r`` (r, z (N, 3)) with the factors of ``P J0 P^T = L D L^T``, ``P`` a node permutation
-    (new node ``a`` is node ``order[a]``) and ``L`` (unit lower) stored by 3 x 3 node blocks: block-CSR
-    ``lp`` (N + 1), ``li`` (B,), ``lx`` (B, 3, 3), the diagonal block (unit lower) last in each block row;
-    ``d`` (N, 3) the diagonal of ``D``. ``tmp`` (N, 3) scratch. ``lu = (lp, li, lx, d, order, tmp)``
+    (new node ``a`` is node ``order[a]``), ``L`` unit lower, ``d`` (N, 3) the diagonal of ``D``.
+
+    ``L`` is stored by supernodes: runs of consecutive (new) nodes ``sn[s] .. sn[s + 1] - 1`` whose
+    columns share the rows below the run (``rows[rp[s]:rp[s + 1]]``, node indices, sorted), each as
+    dense float32 values from ``vals[vp[s]]`` on: with ``W = 3 (sn[s + 1] - sn[s])`` its scalar
+    columns and ``M = 3 (rp[s + 1] - rp[s])`` its scalar rows below, first the strictly lower triangle
+    of its diagonal part by rows (row ``i`` holds columns ``0 .. i - 1``, ``W (W - 1) / 2`` values),
+    then the ``M x W`` panel by rows (node row ``q``'s three rows are ``3 q .. 3 q + 2``). The forward
+    sweep solves each triangle and subtracts panel x its solution from the rows below; the backward
+    sweep subtracts panel^T x those rows, then solves the transposed triangle: contiguous dot
+    products and updates (float64 sums) that vectorise, instead of gathers by 3 x 3 block.
+    ``tmp`` (N, 3) scratch. ``lu = (sn, rp, rows, vp, vals, d, order, tmp)``
     (:attr:`FactorisedPreconditioner.arrays`)."""
-    lp, li, lx, d, order, tmp = lu
-    n = lp.shape[0] - 1
+    sn, rp, rows, vp, vals, d, order, tmp = lu
+    n = order.shape[0]
+    x = tmp.reshape(3 * n)
     for a in range(n):
         o = order[a]
         for k in range(3):
             tmp[a, k] = r[o, k]
-    for a in range(n):  # L y = P r
-        y0, y1, y2 = tmp[a, 0], tmp[a, 1], tmp[a, 2]
-        end = lp[a + 1] - 1
-        for t in range(lp[a], end):
-            b = li[t]
-            t0, t1, t2 = tmp[b, 0], tmp[b, 1], tmp[b, 2]
-            y0 -= lx[t, 0, 0] * t0 + lx[t, 0, 1] * t1 + lx[t, 0, 2] * t2
-            y1 -= lx[t, 1, 0] * t0 + lx[t, 1, 1] * t1 + lx[t, 1, 2] * t2
-            y2 -= lx[t, 2, 0] * t0 + lx[t, 2, 1] * t1 + lx[t, 2, 2] * t2
-        y1 -= lx[end, 1, 0] * y0
-        y2 -= lx[end, 2, 0] * y0 + lx[end, 2, 1] * y1
-        tmp[a, 0] = y0
-        tmp[a, 1] = y1
-        tmp[a, 2] = y2
+    for s in range(sn.shape[0] - 1):  # L y = P r, supernode by supernode
+        c0 = 3 * sn[s]
+        w = 3 * sn[s + 1] - c0
+        r0 = rp[s]
+        m = rp[s + 1] - r0
+        xs = x[c0:c0 + w]
+        base = vp[s]
+        for i in range(1, w):
+            row = vals[base + i * (i - 1) // 2:base + i * (i + 1) // 2]
+            acc = 0.0
+            for j in range(i):
+                acc += row[j] * xs[j]
+            xs[i] -= acc
+        pb = base + w * (w - 1) // 2
+        if w == 3:  # one node (most supernodes): 3 x 3 blocks, no inner loop
+            x0, x1, x2 = xs[0], xs[1], xs[2]
+            pan = vals[pb:pb + 9 * m]
+            for q in range(m):
+                b = rows[r0 + q]
+                tmp[b, 0] -= pan[9 * q] * x0 + pan[9 * q + 1] * x1 + pan[9 * q + 2] * x2
+                tmp[b, 1] -= pan[9 * q + 3] * x0 + pan[9 * q + 4] * x1 + pan[9 * q + 5] * x2
+                tmp[b, 2] -= pan[9 * q + 6] * x0 + pan[9 * q + 7] * x1 + pan[9 * q + 8] * x2
+            continue
+        for q in range(m):
+            o = pb + 3 * q * w
+            p0 = vals[o:o + w]
+            p1 = vals[o + w:o + 2 * w]
+            p2 = vals[o + 2 * w:o + 3 * w]
+            a0 = 0.0
+            a1 = 0.0
+            a2 = 0.0
+            for j in range(w):
+                xj = xs[j]
+                a0 += p0[j] * xj
+                a1 += p1[j] * xj
+                a2 += p2[j] * xj
+            b = rows[r0 + q]
+            tmp[b, 0] -= a0
+            tmp[b, 1] -= a1
+            tmp[b, 2] -= a2
     for a in range(n):
         for k in range(3):
             tmp[a, k] /= d[a, k]
-    for a in range(n - 1, -1, -1):  # L^T w = D^-1 y: w_a final once the later rows have scattered into it
-        end = lp[a + 1] - 1
-        w2 = tmp[a, 2]
-        w1 = tmp[a, 1] - lx[end, 2, 1] * w2
-        w0 = tmp[a, 0] - lx[end, 1, 0] * w1 - lx[end, 2, 0] * w2
-        tmp[a, 0] = w0
-        tmp[a, 1] = w1
-        tmp[a, 2] = w2
-        for t in range(lp[a], end):
-            b = li[t]
-            tmp[b, 0] -= lx[t, 0, 0] * w0 + lx[t, 1, 0] * w1 + lx[t, 2, 0] * w2
-            tmp[b, 1] -= lx[t, 0, 1] * w0 + lx[t, 1, 1] * w1 + lx[t, 2, 1] * w2
-            tmp[b, 2] -= lx[t, 0, 2] * w0 + lx[t, 1, 2] * w1 + lx[t, 2, 2] * w2
+    for s in range(sn.shape[0] - 2, -1, -1):  # L^T w = D^-1 y: the rows below a supernode are final
+        c0 = 3 * sn[s]
+        w = 3 * sn[s + 1] - c0
+        r0 = rp[s]
+        m = rp[s + 1] - r0
+        xs = x[c0:c0 + w]
+        base = vp[s]
+        pb = base + w * (w - 1) // 2
+        for q in range(m):
+            o = pb + 3 * q * w
+            p0 = vals[o:o + w]
+            p1 = vals[o + w:o + 2 * w]
+            p2 = vals[o + 2 * w:o + 3 * w]
+            b = rows[r0 + q]
+            g0, g1, g2 = tmp[b, 0], tmp[b, 1], tmp[b, 2]
+            for j in range(w):
+                xs[j] -= g0 * p0[j] + g1 * p1[j] + g2 * p2[j]
+        for i in range(w - 1, 0, -1):
+            row = vals[base + i * (i - 1) // 2:base + i * (i + 1) // 2]
+            g = xs[i]
+            for j in range(i):
+                xs[j] -= g * row[j]
     for a in range(n):
         o = order[a]
         for k in range(3):
             z[o, k] = tmp[a, k]
 
 
+def nested_dissection(n_nodes: int, row: np.ndarray, col: np.ndarray) -> np.ndarray:
+    """Fill-reducing node ordering of the graph with edges ``(row, col)`` (both directions; the
+    diagonal may be in): METIS multilevel nested dissection (``order[a]`` is the node put at ``a``)."""
+    off = row != col
+    g = sp.csr_matrix((np.ones(int(off.sum()), np.int8), (row[off], col[off])), shape=(n_nodes, n_nodes))
+    perm, _iperm = pymetis.nested_dissection(adjacency=pymetis.CSRAdjacency(
+        adj_starts=g.indptr.astype(np.int64), adjacent=g.indices.astype(np.int64)))
+    return np.asarray(perm, dtype=np.int64)
+
+
+def supernodal_factors(lp: np.ndarray, li: np.ndarray, lx: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``(sn, rp, rows, vp, vals)`` of :func:`apply_lu` from ``L`` by 3 x 3 node blocks (block-CSR
+    ``lp, li, lx``, rows sorted, the diagonal block last in each row). The supernodes are the
+    fundamental ones of the node pattern: node ``j + 1`` joins ``j``'s when it is ``j``'s parent in the
+    elimination tree and its column has the rows of ``j``'s less ``j + 1`` (so no zeros are padded)."""
+    n = len(lp) - 1
+    brow = np.repeat(np.arange(n), np.diff(lp))
+    bcol = li.astype(np.int64)
+    cc = np.bincount(bcol, minlength=n)  # blocks per column, the diagonal one included
+    parent = np.full(n, -1)
+    t = np.lexsort((brow, bcol))  # by column, then row: the diagonal first, then the parent
+    first = np.searchsorted(bcol[t], np.arange(n))
+    has = cc > 1
+    parent[has] = brow[t][first[has] + 1]
+    j = np.arange(n - 1)
+    new = np.ones(n, bool)
+    new[1:] = ~((parent[j] == j + 1) & (cc[j] == cc[j + 1] + 1))
+    sn = np.append(np.flatnonzero(new), n).astype(np.int64)
+    ns = len(sn) - 1
+    s = np.repeat(np.arange(ns), np.diff(sn))[bcol]  # supernode of each block
+    c0, c1 = sn[s], sn[s + 1]
+    off = brow >= c1  # in the panel (else in the diagonal triangle)
+    keys = np.unique(s[off] * n + brow[off])
+    rows = (keys % n).astype(np.int32)
+    rp = np.searchsorted(keys // n, np.arange(ns + 1)).astype(np.int64)
+    w = 3 * np.diff(sn)
+    m = 3 * np.diff(rp)
+    vp = np.zeros(ns + 1, np.int64)
+    vp[1:] = np.cumsum(w * (w - 1) // 2 + m * w)
+    vals = np.zeros(int(vp[-1]), np.float32)
+    so, tri = s[off], ~off
+    st = s[tri]
+    q = np.searchsorted(keys, so * n + brow[off]) - rp[so]
+    for a in range(3):
+        for b in range(3):
+            i = 3 * (brow[tri] - c0[tri]) + a
+            k = 3 * (bcol[tri] - c0[tri]) + b
+            low = k < i  # the unit diagonal and the zeros above it are not stored
+            vals[vp[st][low] + i[low] * (i[low] - 1) // 2 + k[low]] = lx[tri][low, a, b]
+            vals[vp[so] + w[so] * (w[so] - 1) // 2 + (3 * q + a) * w[so] + 3 * (bcol[off] - c0[off]) + b] = (
+                lx[off, a, b])
+    return sn, rp, rows, vp, vals
+
+
 class FactorisedPreconditioner:
     """Sparse LU factors of ``J = mcoef M + kcoef K`` (without the volume term) for the Numba CG.
 
     ``factorise(...)`` assembles ``J`` from the tangent coefficients and factorises it; ``arrays`` are
-    the factors as the kernel takes them (``lp, li, lx, d, order, tmp``: :func:`apply_lu`);
+    the factors as the kernel takes them (``sn, rp, rows, vp, vals, d, order, tmp``: :func:`apply_lu`);
     ``nnz_factors`` the entries of ``L``'s 3 x 3 blocks;
     ``key`` the (mcoef, kcoef) it was built for; ``factorisations`` counts them."""
 
@@ -193,10 +294,8 @@ class FactorisedPreconditioner:
         assemble_blocks(p.data, p.diag, p.edge_ij, p.edge_ji, p.hinge, p.row, p.col, edges, ek, ed, hinges,
                         hk, hg, mass, inv_mass, mcoef, kcoef)
         n = p.n_nodes
-        if self.order is None:  # minimum degree of the node graph (once per mesh): L keeps 3 x 3 blocks
-            graph = sp.csc_matrix((np.where(p.row == p.col, 100.0, 1.0), (p.row, p.col)), shape=(n, n))
-            self.order = np.argsort(splu(graph, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                                         options=dict(SymmetricMode=True)).perm_c).astype(np.int64)
+        if self.order is None:  # nested dissection of the node graph (once per mesh): L keeps 3 x 3 blocks
+            self.order = nested_dissection(n, p.row, p.col)
         q = (3 * self.order[:, None] + np.arange(3)).ravel()
         lu = splu(p.matrix()[q][:, q].tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
                   options=dict(SymmetricMode=True))
@@ -207,10 +306,10 @@ class FactorisedPreconditioner:
         lp, li = low.indptr.astype(np.int64), low.indices.astype(np.int32)
         if not np.array_equal(li[lp[1:] - 1], np.arange(n)):
             raise RuntimeError("a block row of L does not end with its diagonal block")
-        # float32 blocks, int32 indices (sums in float64): the triangular sweeps are bound by memory
-        # traffic, and a preconditioner needs no more than single precision
-        self.arrays = (lp, li, low.data.astype(np.float32), lu.U.diagonal().reshape(n, 3).astype(np.float64),
-                       self.order, np.zeros((n, 3)))
+        # float32 values, int32 rows (sums in float64): the sweeps stream L from memory, and a
+        # preconditioner needs no more than single precision
+        self.arrays = (*supernodal_factors(lp, li, low.data.astype(np.float32)),
+                       lu.U.diagonal().reshape(n, 3).astype(np.float64), self.order, np.zeros((n, 3)))
         self.nnz_factors = int(low.data.size)
         self.key = (float(mcoef), float(kcoef))
         self.factorisations += 1

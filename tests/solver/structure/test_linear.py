@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu, spsolve_triangular
 
 from solver.errors import InputError
 from solver.structure import MembraneMaterial, SpringNetwork, grid_surface, icosphere
 from solver.structure import kernels as K
-from solver.structure.linear import FactorisedPreconditioner, apply_lu
+from solver.structure.linear import NO_FACTORS, FactorisedPreconditioner, apply_lu
 
 R = 5e-3
 DT = 2e-4  # about the fluid step of the benchmarks: far beyond the explicit limit of these meshes
@@ -74,6 +76,47 @@ def test_assembled_system_is_the_matrix_free_one(make):
     z = np.zeros_like(r)
     apply_lu(r, z, pre.arrays)
     assert np.linalg.norm(J @ z.ravel() - r.ravel()) < 1e-5 * np.linalg.norm(r)  # float32 factors
+
+
+@pytest.mark.parametrize("make", [sheet, lambda: sphere(kv=1e4), lambda: sphere(4)])
+def test_supernodal_apply_is_the_triangular_solves_with_the_factors(make):
+    """apply_lu (supernodal panels) = P^T L^-T D^-1 L^-1 P r by scipy's sparse triangular solves with
+    SuperLU's own factors of the reordered J (L rounded to float32 as stored), to float64 rounding
+    (measured <= 4e-15): on a clamped sheet (81 nodes, 32 clamped: z = r / m there), a 162-node and a
+    2562-node sphere. The supernodes cover the nodes in order, some span many nodes, and the panels
+    pad no zeros beyond L's 3 x 3 blocks."""
+    net = make()
+    m = net.mesh
+    n = m.n_nodes
+    ek, ed, hg, hk, _gv, _kvc = tangent(net, net.x)
+    pre = FactorisedPreconditioner(n, m.edges, m.hinges)
+    pre.factorise(1.01, DT * DT, m.edges, ek, ed, m.hinges, hk, hg, net.mass_kg, net._inv_mass)
+    assert pre.order is not None and np.array_equal(np.sort(pre.order), np.arange(n))
+    q = (3 * pre.order[:, None] + np.arange(3)).ravel()
+    lu = splu(pre.pattern.matrix()[q][:, q].tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+              options=dict(SymmetricMode=True))
+    low = sp.tril(lu.L, format="csr").astype(np.float32).astype(np.float64)
+    r = np.random.default_rng(2).standard_normal((n, 3))
+    y = spsolve_triangular(low, r.ravel()[q], lower=True, unit_diagonal=True)
+    w = spsolve_triangular(low.T.tocsr(), y / lu.U.diagonal(), lower=False, unit_diagonal=True)
+    want = np.empty(3 * n)
+    want[q] = w
+    z = np.zeros_like(r)
+    apply_lu(r, z, pre.arrays)
+    assert np.abs(z.ravel() - want).max() < 1e-13 * np.abs(want).max()
+    c = net.clamped
+    if c.any():
+        assert np.allclose(z[c], r[c] / net.mass_kg[c, None], rtol=1e-14, atol=0.0)
+    sn, rp, rows, vp, vals = pre.arrays[:5]
+    assert sn[0] == 0 and sn[-1] == n and np.all(np.diff(sn) > 0) and len(rp) == len(sn) == len(vp)
+    assert np.diff(sn).max() >= (5 if n < 100 else 40)
+    assert len(vals) == vp[-1] <= pre.nnz_factors
+    for s in range(len(sn) - 1):  # the rows below each supernode: sorted, below it
+        below = rows[rp[s]:rp[s + 1]]
+        assert np.all(np.diff(below) > 0) and (len(below) == 0 or below[0] >= sn[s + 1])
+    assert all(type(a) is type(b) and a.dtype == b.dtype and a.ndim == b.ndim
+               for a, b in zip(NO_FACTORS, pre.arrays, strict=True))
+    assert NO_FACTORS[0].shape[0] == 0
 
 
 def _trajectory(net: SpringNetwork, steps: int, load: np.ndarray) -> tuple[np.ndarray, list[int]]:
