@@ -212,7 +212,8 @@ def main() -> None:
                         a.fill(0.0)
                 adt = dt / 3
                 stage = Substep(step=0, substep=k, time_s=0.0, dt_substep_s=adt, time_end_s=adt,
-                                u=work["u"], v=work["v"], w=work["w"], fx=f[0], fy=f[1], fz=f[2], box=box)
+                                u=work["u"], v=work["v"], w=work["w"], fx=f[0], fy=f[1], fz=f[2], box=box,
+                                forces_zero=True)  # f zero on entry, as the fluid says (both paths)
                 ib(stage)
                 if ib.sparse:
                     ib.apply_sparse(stage, work["u"], work["v"], work["w"], adt)

@@ -60,6 +60,10 @@ class Substep:
     fz: np.ndarray
     box: Box
     when: str = "predictor"
+    #: True while ``fx, fy, fz`` are zero everywhere: set for the first forcing of each group (the
+    #: arrays were zeroed, or kept zero by the sparse path), False once a forcing has run. A forcing
+    #: may then skip reading them (the immersed boundary's first sweep does).
+    forces_zero: bool = False
 
 
 @dataclass(frozen=True)
@@ -449,8 +453,10 @@ class FluidSolver:
                 self._f_dirty = True
                 stage = Substep(self.step_count, k, t0 + (rk.c[k - 1] if k else 0.0) * dt, adt, tk,
                                 u, v, w, f[0], f[1], f[2], self.box)
+                stage.forces_zero = True
                 for forcing in self._forcings:
                     forcing(stage)
+                    stage.forces_zero = False
                 if self._implicit:
                     K.add_scaled(u, v, w, d[0], d[1], d[2], -1.0, nx, ny, nz)
                 target = (d[0], d[1], d[2]) if self._implicit else (u, v, w)
@@ -475,8 +481,10 @@ class FluidSolver:
                 self._f_dirty = True
                 stage = Substep(self.step_count, k, t0 + (rk.c[k - 1] if k else 0.0) * dt, adt, tk,
                                 u, v, w, f[0], f[1], f[2], self.box, "after_viscous")
+                stage.forces_zero = True
                 for forcing in self._forcings_after:
                     forcing(stage)
+                    stage.forces_zero = False
                 if sparse:
                     for forcing in self._forcings_after:
                         cast(SparseForcing, forcing).apply_sparse(stage, u, v, w, adt)

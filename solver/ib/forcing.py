@@ -95,6 +95,7 @@ class MarkerSet:
         # the distinct stencil points per field (flat padded indices; built when asked for)
         self._points: dict[str, np.ndarray] = {}
         self._n_points = {f: 0 for f in fields}
+        self._n_inner = {f: 0 for f in fields}
         self._points_stale = True
         self._mask: np.ndarray | None = None
 
@@ -117,9 +118,10 @@ class MarkerSet:
             self._stencil_stale = False
         return self._stencil
 
-    def points(self, field: str) -> np.ndarray:
+    def points(self, field: str) -> tuple[np.ndarray, int]:
         """The distinct grid points of the current stencils of ``field``, flat indices into the
-        padded array (each once; built after every stencil update when first asked for)."""
+        padded array (each once; those on cells 1..n first), and how many are on cells 1..n (built
+        after every stencil update when first asked for: :func:`solver.ib.kernels.touched_points`)."""
         if self._points_stale:
             if self._mask is None:
                 size = int(np.prod(self.box.padded_shape))
@@ -128,10 +130,12 @@ class MarkerSet:
                 self._mask = np.zeros(self.box.padded_shape, dtype=np.uint8)
                 cap = min(27 * self.n, size)
                 self._points = {f: np.zeros(cap, dtype=np.int32) for f in self.fields}
+            nx, ny, nz = self.box.cells
             for f in self.fields:
-                self._n_points[f] = K.touched_points(self.stencil[f], self._mask, self._points[f])
+                self._n_points[f], self._n_inner[f] = K.touched_points(self.stencil[f], self._mask,
+                                                                       self._points[f], nx, ny, nz)
             self._points_stale = False
-        return self._points[field][:self._n_points[field]]
+        return self._points[field][:self._n_points[field]], self._n_inner[field]
 
     @property
     def moving(self) -> bool:
@@ -267,11 +271,12 @@ class ImmersedBoundary:
                      scale: float) -> None:
         """The fluid's sparse end of a group (see the module docstring): ``t += scale f`` on cells
         1..n at this substep's stencil points, then ``f = 0`` there (``stage.fx`` into ``tu``, ...)."""
-        nx, ny, nz = stage.box.cells
         mk = self.markers
         for name, f, t in zip("uvw", (stage.fx, stage.fy, stage.fz), (tu, tv, tw), strict=True):
-            pts = mk.points(name)
-            K.apply_points(f, pts, pts.shape[0], t, scale, nx, ny, nz)
+            if not (f.flags.c_contiguous and t.flags.c_contiguous and f.shape == t.shape):
+                raise ValueError("apply_sparse needs C-contiguous force and target arrays of one shape.")
+            pts, inner = mk.points(name)
+            K.apply_points(f, pts, inner, pts.shape[0], t, scale)
 
     def __call__(self, stage: Substep) -> None:
         t_end = stage.time_s + stage.dt_substep_s  # the target velocity at the end of the substep
@@ -285,7 +290,8 @@ class ImmersedBoundary:
             if self._fused:
                 # sweep 1: I[u*] and I[f] in one gather; each sweep spreads and accumulates F
                 st, phi = mk.stencil[name], mk.phi[name]
-                K.first_sweep9(u, f, st, phi, mk.U, c, adt, self._iu, self._F)
+                # f not read where it is known to be zero (the first forcing of a group)
+                K.first_sweep9(u, f, st, phi, mk.U, c, adt, self._iu, self._F, not stage.forces_zero)
                 K.spread9(self._F, self._coef, st, phi, f, self.marker_force, c)
                 for _ in range(self.iterations - 1):
                     K.next_sweep9(f, st, phi, mk.U, c, self._iu, adt, self._F)

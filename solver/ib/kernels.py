@@ -286,10 +286,11 @@ def interpolate9(field, st, phi, out):
 
 
 @njit(cache=True, parallel=True)
-def first_sweep9(u, f, st, phi, target, c, adt, interp_u, out):
+def first_sweep9(u, f, st, phi, target, c, adt, interp_u, out, with_f=True):
     """First direct-forcing sweep in one gather: ``interp_u = I[u]`` and
     ``out = (target[:, c] - I[u] - adt I[f]) / adt`` (= :func:`interpolate` of u and f, then
-    :func:`direct_forcing`, the same sums in the same order)."""
+    :func:`direct_forcing`, the same sums in the same order). ``with_f=False``: ``f`` is known to be
+    zero and is not read (``I[f] = 0``: the same ``out`` bit for bit)."""
     for m in prange(st.shape[0]):
         k0, k1, k2 = st[m, 6], st[m, 7], st[m, 8]
         su = 0.0
@@ -301,7 +302,8 @@ def first_sweep9(u, f, st, phi, target, c, adt, interp_u, out):
                 jj = st[m, 3 + b]
                 p0, p1, p2 = phi[m, q], phi[m, q + 1], phi[m, q + 2]
                 su += p0 * u[ii, jj, k0] + p1 * u[ii, jj, k1] + p2 * u[ii, jj, k2]
-                sf += p0 * f[ii, jj, k0] + p1 * f[ii, jj, k1] + p2 * f[ii, jj, k2]
+                if with_f:
+                    sf += p0 * f[ii, jj, k0] + p1 * f[ii, jj, k1] + p2 * f[ii, jj, k2]
                 q += 3
         interp_u[m] = su
         out[m] = (target[m, c] - su - adt * sf) / adt
@@ -336,50 +338,62 @@ def spread9(values, coef, st, phi, field, total, c):
 
 
 @njit(cache=True)
-def touched_points(st, mask, out):
+def touched_points(st, mask, out, nx, ny, nz):
     """The distinct grid points of the compact stencils ``st`` (M, 9), as flat indices into the
-    padded array, into ``out`` (in order of first appearance); returns their count. ``mask`` (the
-    padded shape, uint8) must be zero on entry and is zero on exit."""
+    padded array, into ``out``: first those on cells 1..n (``nx, ny, nz``, in order of first
+    appearance), then the ghost points; returns (count, interior count). ``mask`` (the padded
+    shape, uint8) must be zero on entry and is zero on exit; ``out`` needs room for the count."""
     n1, n2 = mask.shape[1], mask.shape[2]
     cnt = 0
+    ghosts = out.shape[0]  # ghost points fill ``out`` from the back, then move behind the interior
     for m in range(st.shape[0]):
         for a in range(3):
             ii = st[m, a]
+            inside_i = 1 <= ii <= nx
             for b in range(3):
                 jj = st[m, 3 + b]
+                inside_ij = inside_i and 1 <= jj <= ny
                 for c in range(3):
                     kk = st[m, 6 + c]
                     if mask[ii, jj, kk] == 0:
                         mask[ii, jj, kk] = 1
-                        out[cnt] = (ii * n1 + jj) * n2 + kk
-                        cnt += 1
+                        p = (ii * n1 + jj) * n2 + kk
+                        if inside_ij and 1 <= kk <= nz:
+                            out[cnt] = p
+                            cnt += 1
+                        else:
+                            ghosts -= 1
+                            out[ghosts] = p
+    inner = cnt
+    for q in range(ghosts, out.shape[0]):  # (forwards: the destination starts before the source)
+        out[cnt] = out[q]
+        cnt += 1
     for q in range(cnt):
         p = out[q]
         ii = p // (n1 * n2)
         r = p - ii * (n1 * n2)
         jj = r // n2
         mask[ii, jj, r - jj * n2] = 0
-    return cnt
+    return cnt, inner
 
 
 @njit(cache=True)
-def apply_points(f, points, count, target, scale, nx, ny, nz):
-    """Sparse end of a forcing group: at each of the distinct points ``points[:count]`` (flat
-    indices, :func:`touched_points`), ``target += scale f`` if the point is on cells 1..n (what the
-    fluid's dense ``add_scaled`` does there) and ``f = 0`` (ghost points too): where ``f`` is zero
-    elsewhere, the same ``target`` bit for bit as the dense pass, and ``f`` zero everywhere after."""
-    n1, n2 = f.shape[1], f.shape[2]
-    for q in range(count):
+def apply_points(f, points, inner, count, target, scale):
+    """Sparse end of a forcing group: at the distinct points ``points[:count]`` of
+    :func:`touched_points` (flat indices; the first ``inner`` on cells 1..n), ``target += scale f`` on
+    the cells 1..n (what the fluid's dense ``add_scaled`` does there) and ``f = 0`` at all of them
+    (ghost points too): where ``f`` is zero elsewhere, the same ``target`` bit for bit as the dense
+    pass, and ``f`` zero everywhere after. ``f`` and ``target`` C-contiguous, of the same shape."""
+    ff = f.reshape(f.size)
+    tt = target.reshape(target.size)
+    for q in range(inner):
         p = points[q]
-        ii = p // (n1 * n2)
-        r = p - ii * (n1 * n2)
-        jj = r // n2
-        kk = r - jj * n2
-        val = f[ii, jj, kk]
+        val = ff[p]
         if val != 0.0:  # (a zero f adds nothing: u + 0 = u)
-            if 1 <= ii <= nx and 1 <= jj <= ny and 1 <= kk <= nz:
-                target[ii, jj, kk] += scale * val
-            f[ii, jj, kk] = 0.0
+            tt[p] += scale * val
+            ff[p] = 0.0
+    for q in range(inner, count):
+        ff[points[q]] = 0.0
 
 
 @njit(cache=True)

@@ -110,3 +110,24 @@ def _check_compact(mk: MarkerSet) -> None:
         assert np.array_equal(idx[f][:, q, 2], st[f][:, 6 + q % 3])
         # partition of unity of the MLS weights (the constant is reproduced)
         assert np.allclose(phi[f].sum(axis=1), 1.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("iterations", [1, 2])
+def test_first_sweep_skips_a_zero_force_without_changing_a_bit(iterations):
+    """``stage.forces_zero`` (the first forcing of a group, as the fluid sets it): the first sweep does
+    not read f; on zero force arrays the forces are the same bit for bit as reading them."""
+    box = _box("walls")
+    rng = np.random.default_rng(11)
+    u, v, w = (rng.standard_normal(box.padded_shape) for _ in range(3))
+    out = []
+    for zero in (False, True):
+        body = RigidBody(icosphere(3, 0.28, (0.5, 0.6, 0.55)), velocity=(0.3, -0.1, 0.2))
+        ib = ImmersedBoundary(box, [body], iterations=iterations)
+        f = [np.zeros(box.padded_shape) for _ in range(3)]
+        stage = Substep(step=0, substep=0, time_s=0.0, dt_substep_s=0.004, time_end_s=0.004, u=u, v=v, w=w,
+                        fx=f[0], fy=f[1], fz=f[2], box=box, forces_zero=zero)
+        ib(stage)
+        out.append((f, ib.marker_force.copy()))
+    (f0, m0), (f1, m1) = out
+    assert np.abs(m0).max() > 1.0 and np.array_equal(m0, m1)
+    assert all(np.array_equal(a, b) for a, b in zip(f0, f1, strict=True))

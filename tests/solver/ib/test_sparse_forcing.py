@@ -97,14 +97,18 @@ def test_apply_points_adds_each_point_once_and_clears_ghosts():
         mask[np.ix_(st[m, :3], st[m, 3:6], st[m, 6:])] = True
     seen = np.zeros(shape, dtype=np.uint8)
     pts = np.zeros(54, dtype=np.int32)
-    count = K.touched_points(st, seen, pts)
+    count, n_inner = K.touched_points(st, seen, pts, *n)
     assert count == mask.sum() < 54 and not seen.any()  # distinct points only; the mask is left zero
     assert np.array_equal(np.sort(pts[:count]), np.flatnonzero(mask))
+    interior = np.zeros(shape, dtype=bool)
+    interior[1:n[0] + 1, 1:n[1] + 1, 1:n[2] + 1] = True
+    assert n_inner == (mask & interior).sum() < count  # the points on cells 1..n first, then the ghosts
+    assert interior.reshape(-1)[pts[:n_inner]].all() and not interior.reshape(-1)[pts[n_inner:count]].any()
     f[mask] = rng.standard_normal(mask.sum())
     u = rng.standard_normal(shape)
     dense = u.copy()
     inner = (slice(1, n[0] + 1), slice(1, n[1] + 1), slice(1, n[2] + 1))
     dense[inner] += 0.3 * f[inner]
-    K.apply_points(f, pts, count, u, 0.3, *n)
+    K.apply_points(f, pts, n_inner, count, u, 0.3)
     assert np.array_equal(u, dense) and not f.any()
     assert mask[0].any() and mask[:, :, 5].any()  # ghost points were touched (and cleared, not added)
