@@ -1,7 +1,8 @@
 """Numba kernels of the spring network: energy and forces, stability bound, sub-cycled integrator.
 
 Every kernel is a pure function of arrays and scalars (serial: the edge and hinge loops scatter
-into the nodes; at 25k nodes one force evaluation costs well under a millisecond).
+into the nodes; on a 10k-node icosphere one force evaluation takes ~1.3 ms, forces and tangent in one
+pass ~1.9 ms, on one core).
 
 Energies (per edge e with rest length l0, per hinge h, and a global volume term)::
 
@@ -40,23 +41,50 @@ def network_forces(x, edges, l0, c, a, hinges, theta0, kb, faces, kv, v0, f):
 
     ``hinges`` (H, 4) in Bridson order (x1, x2 opposite nodes; x3 -> x4 the shared edge);
     ``theta`` is the signed dihedral angle, ``atan2((n1 x n2) . e, n1 . n2)``. ``faces`` is used
-    only when ``kv > 0`` (closed surface, volume term).
+    only when ``kv > 0`` (closed surface, volume term). :func:`elastic_state` without the tangent.
+    """
+    e2, e1, e3 = np.empty((0, 2)), np.empty(0), np.empty((0, 4, 3))
+    energy, _kvc = elastic_state(x, edges, l0, c, a, hinges, np.cos(theta0), np.sin(theta0), kb, faces, kv,
+                                 v0, f, False, e2, e2, e3, e1, e2, e2)
+    return energy
+
+
+@njit(cache=True)
+def elastic_state(x, edges, l0, c, a, hinges, cos0, sin0, kb, faces, kv, v0, f, tangent, ek, ed, hg, hk, gv,
+                  diag):
+    """One pass over the edges, hinges (and faces): the forces ``f`` = -dE/dx, and if ``tangent`` the
+    coefficients of the tangent stiffness (``ek, ed, hg, hk, gv, diag``, as :func:`tangent_stiffness`)
+    at ``x``. ``cos0``, ``sin0`` are cos and sin of the rest angles ``theta0`` (then ``cos(theta -
+    theta0)`` and ``sin(theta - theta0)`` follow from those of theta without an atan2). Returns
+    ``(E, kV / V0)`` (the second 0 without the tangent or the volume term); without ``tangent`` the
+    coefficient arrays are not touched (they may be empty).
     """
     n = x.shape[0]
     for i in range(n):
         f[i, 0] = 0.0
         f[i, 1] = 0.0
         f[i, 2] = 0.0
+        if tangent:
+            for k in range(6):
+                diag[i, k] = 0.0
     energy = 0.0
     for e in range(edges.shape[0]):
         i, j = edges[e, 0], edges[e, 1]
         dx = x[i, 0] - x[j, 0]
         dy = x[i, 1] - x[j, 1]
         dz = x[i, 2] - x[j, 2]
+        r2 = dx * dx + dy * dy + dz * dz
         r0 = l0[e] * l0[e]
-        eps = 0.5 * ((dx * dx + dy * dy + dz * dz) / r0 - 1.0)
-        w, dw = edge_energy(eps, c[e], a[e])
-        energy += w
+        eps = 0.5 * (r2 / r0 - 1.0)
+        ce, ae = c[e], a[e]
+        if ae > 0.0:
+            ex = math.exp(ae * eps * eps)
+            energy += 0.5 * ce * (ex - 1.0)
+            dw = ce * ae * eps * ex
+        else:
+            energy += 0.5 * ce * eps * eps
+            dw = ce * eps
+            ex = 1.0
         s = -dw / r0
         f[i, 0] += s * dx
         f[i, 1] += s * dy
@@ -64,47 +92,83 @@ def network_forces(x, edges, l0, c, a, hinges, theta0, kb, faces, kv, v0, f):
         f[j, 0] -= s * dx
         f[j, 1] -= s * dy
         f[j, 2] -= s * dz
-    g = np.empty((4, 3))
+        if tangent:
+            d2w = ce * ae * ex * (1.0 + 2.0 * ae * eps * eps) if ae > 0.0 else ce
+            k0 = max(-s, 0.0)  # max(W', 0) / l0^2
+            k1 = d2w / (r0 * r0)
+            ek[e, 0] = k0
+            ek[e, 1] = k1
+            ed[e, 0] = dx
+            ed[e, 1] = dy
+            ed[e, 2] = dz
+            _add_block(diag, i, j, k0, k1, dx, dy, dz)
+    g = hg if tangent else np.empty((1, 4, 3))
     for h in range(hinges.shape[0]):
-        if kb[h] == 0.0:
+        kh = kb[h]
+        if kh == 0.0:
+            if tangent:
+                hk[h] = 0.0
             continue
-        theta = dihedral_gradient(x, hinges[h, 0], hinges[h, 1], hinges[h, 2], hinges[h, 3], g)
-        d = theta - theta0[h]
-        energy += kb[h] * (1.0 - math.cos(d))
-        s = -kb[h] * math.sin(d)
+        gh = h if tangent else 0
+        sin_t, cos_t = _dihedral(x, hinges[h, 0], hinges[h, 1], hinges[h, 2], hinges[h, 3], g, gh)
+        cos_d = cos_t * cos0[h] + sin_t * sin0[h]  # cos(theta - theta0)
+        sin_d = sin_t * cos0[h] - cos_t * sin0[h]
+        # 1 - cos d as sin^2 d / (1 + cos d) where that has no cancellation (d near 0: accurate to the
+        # relative round-off of sin d, where 1 - cos d loses all digits below 1e-16)
+        energy += kh * (sin_d * sin_d / (1.0 + cos_d) if cos_d > 0.0 else 1.0 - cos_d)
+        s = -kh * sin_d
+        coef = kh * max(cos_d, 0.0)
+        if tangent:
+            hk[h] = coef
         for m in range(4):
             node = hinges[h, m]
-            f[node, 0] += s * g[m, 0]
-            f[node, 1] += s * g[m, 1]
-            f[node, 2] += s * g[m, 2]
-    if kv > 0.0:
-        vol = 0.0
-        for t in range(faces.shape[0]):
-            p, q, r = faces[t, 0], faces[t, 1], faces[t, 2]
-            vol += (x[p, 0] * (x[q, 1] * x[r, 2] - x[q, 2] * x[r, 1])
-                    + x[p, 1] * (x[q, 2] * x[r, 0] - x[q, 0] * x[r, 2])
-                    + x[p, 2] * (x[q, 0] * x[r, 1] - x[q, 1] * x[r, 0])) / 6.0
-        energy += 0.5 * kv * (vol - v0) ** 2 / v0
-        s = -kv * (vol - v0) / v0 / 6.0
-        for t in range(faces.shape[0]):
-            for m in range(3):
-                p = faces[t, m]
-                q = faces[t, (m + 1) % 3]
-                r = faces[t, (m + 2) % 3]
-                f[p, 0] += s * (x[q, 1] * x[r, 2] - x[q, 2] * x[r, 1])
-                f[p, 1] += s * (x[q, 2] * x[r, 0] - x[q, 0] * x[r, 2])
-                f[p, 2] += s * (x[q, 0] * x[r, 1] - x[q, 1] * x[r, 0])
-    return energy
+            g0, g1, g2 = g[gh, m, 0], g[gh, m, 1], g[gh, m, 2]
+            f[node, 0] += s * g0
+            f[node, 1] += s * g1
+            f[node, 2] += s * g2
+            if tangent:
+                _add_block(diag, node, -1, 0.0, coef, g0, g1, g2)
+    if kv <= 0.0:
+        return energy, 0.0
+    vol = 0.0
+    for t in range(faces.shape[0]):
+        p, q, r = faces[t, 0], faces[t, 1], faces[t, 2]
+        vol += (x[p, 0] * (x[q, 1] * x[r, 2] - x[q, 2] * x[r, 1])
+                + x[p, 1] * (x[q, 2] * x[r, 0] - x[q, 0] * x[r, 2])
+                + x[p, 2] * (x[q, 0] * x[r, 1] - x[q, 1] * x[r, 0])) / 6.0
+    energy += 0.5 * kv * (vol - v0) ** 2 / v0
+    s = -kv * (vol - v0) / v0 / 6.0
+    if tangent:
+        for i in range(n):
+            for k in range(3):
+                gv[i, k] = 0.0
+    for t in range(faces.shape[0]):
+        for m in range(3):
+            p = faces[t, m]
+            q = faces[t, (m + 1) % 3]
+            r = faces[t, (m + 2) % 3]
+            c0 = x[q, 1] * x[r, 2] - x[q, 2] * x[r, 1]
+            c1 = x[q, 2] * x[r, 0] - x[q, 0] * x[r, 2]
+            c2 = x[q, 0] * x[r, 1] - x[q, 1] * x[r, 0]
+            f[p, 0] += s * c0
+            f[p, 1] += s * c1
+            f[p, 2] += s * c2
+            if tangent:
+                gv[p, 0] += c0 / 6.0
+                gv[p, 1] += c1 / 6.0
+                gv[p, 2] += c2 / 6.0
+    if not tangent:
+        return energy, 0.0
+    kvc = kv / v0
+    for i in range(n):
+        _add_block(diag, i, -1, 0.0, kvc, gv[i, 0], gv[i, 1], gv[i, 2])
+    return energy, kvc
 
 
-@njit(cache=True)
-def dihedral_gradient(x, i1, i2, i3, i4, g):
-    """Signed dihedral angle of hinge (x1, x2, x3, x4) and its gradient into ``g`` (4, 3).
-
-    Bridson et al. (2003): with e = x4 - x3, N1 = (x1 - x3) x (x1 - x4), N2 = (x2 - x4) x (x2 - x3),
-    d theta/d x1 = -|e| N1/|N1|^2, d theta/d x2 = -|e| N2/|N2|^2 (sign for the atan2 angle) and the
-    shared-edge nodes get the combinations that make the gradient translation and rotation invariant.
-    """
+@njit(cache=True, inline="always")
+def _dihedral(x, i1, i2, i3, i4, g, h):
+    """sin and cos of the signed dihedral angle of hinge (x1, x2, x3, x4), its gradient into ``g[h]``
+    (see :func:`dihedral_gradient`)."""
     ex, ey, ez = x[i4, 0] - x[i3, 0], x[i4, 1] - x[i3, 1], x[i4, 2] - x[i3, 2]
     a1x, a1y, a1z = x[i1, 0] - x[i3, 0], x[i1, 1] - x[i3, 1], x[i1, 2] - x[i3, 2]
     b1x, b1y, b1z = x[i1, 0] - x[i4, 0], x[i1, 1] - x[i4, 1], x[i1, 2] - x[i4, 2]
@@ -115,26 +179,42 @@ def dihedral_gradient(x, i1, i2, i3, i4, g):
     el = math.sqrt(ex * ex + ey * ey + ez * ez)
     q1 = n1x * n1x + n1y * n1y + n1z * n1z
     q2 = n2x * n2x + n2y * n2y + n2z * n2z
-    m12 = math.sqrt(q1 * q2)
+    im12 = 1.0 / math.sqrt(q1 * q2)
+    iel = 1.0 / el
     crx, cry, crz = n1y * n2z - n1z * n2y, n1z * n2x - n1x * n2z, n1x * n2y - n1y * n2x
-    sin_t = (crx * ex + cry * ey + crz * ez) / (m12 * el)
-    cos_t = (n1x * n2x + n1y * n2y + n1z * n2z) / m12
-    theta = math.atan2(sin_t, cos_t)
-    d1 = (b1x * ex + b1y * ey + b1z * ez) / el
-    d2 = (a2x * ex + a2y * ey + a2z * ez) / el
-    d3 = (a1x * ex + a1y * ey + a1z * ez) / el
-    d4 = (b2x * ex + b2y * ey + b2z * ez) / el
-    u1x, u1y, u1z = n1x / q1, n1y / q1, n1z / q1
-    u2x, u2y, u2z = n2x / q2, n2y / q2, n2z / q2
-    g[0, 0], g[0, 1], g[0, 2] = -el * u1x, -el * u1y, -el * u1z
-    g[1, 0], g[1, 1], g[1, 2] = -el * u2x, -el * u2y, -el * u2z
-    g[2, 0] = -(d1 * u1x + d2 * u2x)
-    g[2, 1] = -(d1 * u1y + d2 * u2y)
-    g[2, 2] = -(d1 * u1z + d2 * u2z)
-    g[3, 0] = d3 * u1x + d4 * u2x
-    g[3, 1] = d3 * u1y + d4 * u2y
-    g[3, 2] = d3 * u1z + d4 * u2z
-    return theta
+    sin_t = (crx * ex + cry * ey + crz * ez) * (im12 * iel)
+    cos_t = (n1x * n2x + n1y * n2y + n1z * n2z) * im12
+    iq1 = 1.0 / q1
+    iq2 = 1.0 / q2
+    w1 = el * iq1
+    w2 = el * iq2
+    iq1 *= iel
+    iq2 *= iel
+    d1 = (b1x * ex + b1y * ey + b1z * ez) * iq1
+    d2 = (a2x * ex + a2y * ey + a2z * ez) * iq2
+    d3 = (a1x * ex + a1y * ey + a1z * ez) * iq1
+    d4 = (b2x * ex + b2y * ey + b2z * ez) * iq2
+    g[h, 0, 0], g[h, 0, 1], g[h, 0, 2] = -w1 * n1x, -w1 * n1y, -w1 * n1z
+    g[h, 1, 0], g[h, 1, 1], g[h, 1, 2] = -w2 * n2x, -w2 * n2y, -w2 * n2z
+    g[h, 2, 0] = -(d1 * n1x + d2 * n2x)
+    g[h, 2, 1] = -(d1 * n1y + d2 * n2y)
+    g[h, 2, 2] = -(d1 * n1z + d2 * n2z)
+    g[h, 3, 0] = d3 * n1x + d4 * n2x
+    g[h, 3, 1] = d3 * n1y + d4 * n2y
+    g[h, 3, 2] = d3 * n1z + d4 * n2z
+    return sin_t, cos_t
+
+
+@njit(cache=True)
+def dihedral_gradient(x, i1, i2, i3, i4, g):
+    """Signed dihedral angle of hinge (x1, x2, x3, x4) and its gradient into ``g`` (4, 3).
+
+    Bridson et al. (2003): with e = x4 - x3, N1 = (x1 - x3) x (x1 - x4), N2 = (x2 - x4) x (x2 - x3),
+    d theta/d x1 = -|e| N1/|N1|^2, d theta/d x2 = -|e| N2/|N2|^2 (sign for the atan2 angle) and the
+    shared-edge nodes get the combinations that make the gradient translation and rotation invariant.
+    """
+    sin_t, cos_t = _dihedral(x, i1, i2, i3, i4, g.reshape((1, 4, 3)), 0)
+    return math.atan2(sin_t, cos_t)
 
 
 @njit(cache=True)
@@ -163,16 +243,18 @@ def stiffness_bound(x, edges, l0, c, a, hinges, kb, inv_mass, work):
         ks = (d2w * r2 / r0 + abs(dw)) / r0 + abs(dw) / r0
         work[i] += ks
         work[j] += ks
-    g = np.empty((4, 3))
+    g = np.empty((1, 4, 3))
+    gn = np.empty(4)
     for h in range(hinges.shape[0]):
         if kb[h] == 0.0:
             continue
-        dihedral_gradient(x, hinges[h, 0], hinges[h, 1], hinges[h, 2], hinges[h, 3], g)
+        _dihedral(x, hinges[h, 0], hinges[h, 1], hinges[h, 2], hinges[h, 3], g, 0)
         tot = 0.0
         for m in range(4):
-            tot += math.sqrt(g[m, 0] ** 2 + g[m, 1] ** 2 + g[m, 2] ** 2)
+            gn[m] = math.sqrt(g[0, m, 0] ** 2 + g[0, m, 1] ** 2 + g[0, m, 2] ** 2)
+            tot += gn[m]
         for m in range(4):
-            work[hinges[h, m]] += kb[h] * math.sqrt(g[m, 0] ** 2 + g[m, 1] ** 2 + g[m, 2] ** 2) * tot
+            work[hinges[h, m]] += kb[h] * gn[m] * tot
     lam = 0.0
     for i in range(work.shape[0]):
         lam = max(lam, 2.0 * work[i] * inv_mass[i])
@@ -193,6 +275,8 @@ def verlet_substeps(x, v, f, f_ext, inv_mass, damping, dt, nsub, edges, l0, c, a
     n = x.shape[0]
     h = 0.5 * dt
     energy = 0.0
+    cos0, sin0 = np.cos(theta0), np.sin(theta0)
+    e2, e1, e3 = np.empty((0, 2)), np.empty(0), np.empty((0, 4, 3))
     for _ in range(nsub):
         for i in range(n):
             im = inv_mass[i]
@@ -200,7 +284,8 @@ def verlet_substeps(x, v, f, f_ext, inv_mass, damping, dt, nsub, edges, l0, c, a
                 vh = (v[i, k] * (1.0 - h * damping) + h * (f[i, k] + f_ext[i, k]) * im) if im > 0.0 else 0.0
                 v[i, k] = vh
                 x[i, k] += dt * vh
-        energy = network_forces(x, edges, l0, c, a, hinges, theta0, kb, faces, kv, v0, f)
+        energy, _kvc = elastic_state(x, edges, l0, c, a, hinges, cos0, sin0, kb, faces, kv, v0, f, False, e2,
+                                     e2, e3, e1, e2, e2)
         for i in range(n):
             im = inv_mass[i]
             for k in range(3):
@@ -223,101 +308,47 @@ def tangent_stiffness(x, edges, l0, c, a, hinges, theta0, kb, faces, kv, v0, ek,
     (``gv`` (N, 3) the gradient of V). These are the terms :func:`stiffness_bound` bounds. ``diag``
     (N, 6) receives the 3 x 3 diagonal blocks (xx, yy, zz, xy, yz, zx) for the preconditioner.
     """
-    for i in range(diag.shape[0]):
-        for k in range(6):
-            diag[i, k] = 0.0
-    for e in range(edges.shape[0]):
-        i, j = edges[e, 0], edges[e, 1]
-        r2 = 0.0
-        for k in range(3):
-            ed[e, k] = x[i, k] - x[j, k]
-            r2 += ed[e, k] * ed[e, k]
-        r0 = l0[e] * l0[e]
-        eps = 0.5 * (r2 / r0 - 1.0)
-        _w, dw = edge_energy(eps, c[e], a[e])
-        if a[e] > 0.0:
-            d2w = c[e] * a[e] * math.exp(a[e] * eps * eps) * (1.0 + 2.0 * a[e] * eps * eps)
-        else:
-            d2w = c[e]
-        k0 = max(dw, 0.0) / r0
-        k1 = d2w / (r0 * r0)
-        ek[e, 0] = k0
-        ek[e, 1] = k1
-        _add_block(diag, i, j, k0, k1, ed[e, 0], ed[e, 1], ed[e, 2])
-    g = np.empty((4, 3))
-    for h in range(hinges.shape[0]):
-        if kb[h] == 0.0:
-            hk[h] = 0.0
-            continue
-        theta = dihedral_gradient(x, hinges[h, 0], hinges[h, 1], hinges[h, 2], hinges[h, 3], g)
-        coef = kb[h] * max(math.cos(theta - theta0[h]), 0.0)
-        hk[h] = coef
-        for m in range(4):
-            node = hinges[h, m]
-            for k in range(3):
-                hg[h, m, k] = g[m, k]
-            _add_block(diag, node, -1, 0.0, coef, g[m, 0], g[m, 1], g[m, 2])
-    if kv <= 0.0:
-        return 0.0
-    for i in range(gv.shape[0]):
-        for k in range(3):
-            gv[i, k] = 0.0
-    for t in range(faces.shape[0]):
-        for m in range(3):
-            p = faces[t, m]
-            q = faces[t, (m + 1) % 3]
-            r = faces[t, (m + 2) % 3]
-            gv[p, 0] += (x[q, 1] * x[r, 2] - x[q, 2] * x[r, 1]) / 6.0
-            gv[p, 1] += (x[q, 2] * x[r, 0] - x[q, 0] * x[r, 2]) / 6.0
-            gv[p, 2] += (x[q, 0] * x[r, 1] - x[q, 1] * x[r, 0]) / 6.0
-    kvc = kv / v0
-    for i in range(gv.shape[0]):
-        _add_block(diag, i, -1, 0.0, kvc, gv[i, 0], gv[i, 1], gv[i, 2])
+    _energy, kvc = elastic_state(x, edges, l0, c, a, hinges, np.cos(theta0), np.sin(theta0), kb, faces, kv,
+                                 v0, np.empty_like(x), True, ek, ed, hg, hk, gv, diag)
     return kvc
 
 
 @njit(cache=True, inline="always")
 def _add_block(blk, i, j, k0, k1, d0, d1, d2):
     """blk[i] (and blk[j] if j >= 0) += k0 I + k1 d d^T, stored as (xx, yy, zz, xy, yz, zx)."""
+    s0, s1, s2 = k1 * d0, k1 * d1, k1 * d2
+    bxx, byy, bzz = k0 + s0 * d0, k0 + s1 * d1, k0 + s2 * d2
+    bxy, byz, bzx = s0 * d1, s1 * d2, s2 * d0
     for node in (i, j):
         if node < 0:
             continue
-        blk[node, 0] += k0 + k1 * d0 * d0
-        blk[node, 1] += k0 + k1 * d1 * d1
-        blk[node, 2] += k0 + k1 * d2 * d2
-        blk[node, 3] += k1 * d0 * d1
-        blk[node, 4] += k1 * d1 * d2
-        blk[node, 5] += k1 * d2 * d0
+        blk[node, 0] += bxx
+        blk[node, 1] += byy
+        blk[node, 2] += bzz
+        blk[node, 3] += bxy
+        blk[node, 4] += byz
+        blk[node, 5] += bzx
 
 
-@njit(cache=True)
-def _invert_blocks(blk, mass, mcoef, kcoef, inv_mass, pinv):
-    """pinv[i] = (mcoef m_i I + kcoef blk[i])^-1 (symmetric 3 x 3, same storage); 0 on clamped nodes."""
-    for i in range(blk.shape[0]):
-        if inv_mass[i] <= 0.0:
-            for k in range(6):
-                pinv[i, k] = 0.0
-            continue
-        m = mcoef * mass[i]
-        a = m + kcoef * blk[i, 0]
-        b = m + kcoef * blk[i, 1]
-        c = m + kcoef * blk[i, 2]
-        d = kcoef * blk[i, 3]
-        e = kcoef * blk[i, 4]
-        f = kcoef * blk[i, 5]
-        c00 = b * c - e * e
-        c11 = a * c - f * f
-        c22 = a * b - d * d
-        c01 = f * e - d * c
-        c12 = d * f - a * e
-        c20 = d * e - b * f
-        det = a * c00 + d * c01 + f * c20
-        pinv[i, 0] = c00 / det
-        pinv[i, 1] = c11 / det
-        pinv[i, 2] = c22 / det
-        pinv[i, 3] = c01 / det
-        pinv[i, 4] = c12 / det
-        pinv[i, 5] = c20 / det
+@njit(cache=True, inline="always")
+def _invert_block(blk, m, kcoef, pinv, i):
+    """pinv[i] = (m I + kcoef blk[i])^-1 (symmetric 3 x 3, same storage)."""
+    a = m + kcoef * blk[i, 0]
+    b = m + kcoef * blk[i, 1]
+    c = m + kcoef * blk[i, 2]
+    d = kcoef * blk[i, 3]
+    e = kcoef * blk[i, 4]
+    f = kcoef * blk[i, 5]
+    c00 = b * c - e * e
+    c01 = f * e - d * c
+    c20 = d * e - b * f
+    idet = 1.0 / (a * c00 + d * c01 + f * c20)
+    pinv[i, 0] = c00 * idet
+    pinv[i, 1] = (a * c - f * f) * idet
+    pinv[i, 2] = (a * b - d * d) * idet
+    pinv[i, 3] = c01 * idet
+    pinv[i, 4] = (d * f - a * e) * idet
+    pinv[i, 5] = c20 * idet
 
 
 @njit(cache=True, inline="always")
@@ -389,26 +420,25 @@ def _precondition(r, z, inv_mass, pinv, lu):
                 z[i, k] = 0.0
 
 
-@njit(cache=True)
-def _jacobi_norm(r, pinv):
-    """``r . D^-1 r`` with ``D^-1`` the inverse node blocks ``pinv`` (the block-Jacobi norm)."""
-    s = 0.0
-    for i in range(r.shape[0]):
-        r0, r1, r2 = r[i, 0], r[i, 1], r[i, 2]
-        s += (r0 * (pinv[i, 0] * r0 + pinv[i, 3] * r1 + pinv[i, 5] * r2)
-              + r1 * (pinv[i, 3] * r0 + pinv[i, 1] * r1 + pinv[i, 4] * r2)
-              + r2 * (pinv[i, 5] * r0 + pinv[i, 4] * r1 + pinv[i, 2] * r2))
-    return s
+@njit(cache=True, inline="always")
+def _block_norm(pinv, r, i):
+    """``r_i . D_i^-1 r_i`` with ``D_i^-1`` the inverse node block ``pinv[i]`` (a term of the
+    block-Jacobi norm)."""
+    r0, r1, r2 = r[i, 0], r[i, 1], r[i, 2]
+    return (r0 * (pinv[i, 0] * r0 + pinv[i, 3] * r1 + pinv[i, 5] * r2)
+            + r1 * (pinv[i, 3] * r0 + pinv[i, 1] * r1 + pinv[i, 4] * r2)
+            + r2 * (pinv[i, 5] * r0 + pinv[i, 4] * r1 + pinv[i, 2] * r2))
 
 
 @njit(cache=True)
-def _pcg(b, sol, mcoef, kcoef, mass, inv_mass, pinv, lu, r, z, p, q, tol, maxit, edges, ek, ed, hinges, hg,
-         hk, gv, kvc):
+def _pcg(b, bj, sol, mcoef, kcoef, mass, inv_mass, pinv, lu, r, z, p, q, tol, maxit, edges, ek, ed, hinges,
+         hg, hk, gv, kvc):
     """CG for ``(mcoef M + kcoef K) sol = b`` on the free nodes (sol from 0), preconditioned by
     :func:`_precondition` (block Jacobi, or the LU factors ``lu`` of a lagged assembled system);
     stops when ``r . D^-1 r <= tol^2 b . D^-1 b`` in the block-Jacobi norm (``D^-1 = pinv``) whatever
     the preconditioner, so both stop on the same test (with the LU factors the test comes before the
-    next preconditioner application, which a converged step then skips). Returns the iteration count."""
+    next preconditioner application, which a converged step then skips). ``bj`` is ``b . D^-1 b`` over
+    the free nodes (the caller has it). Returns the iteration count."""
     n = b.shape[0]
     factors = lu[0].shape[0] > 0
     rz = 0.0
@@ -422,7 +452,7 @@ def _pcg(b, sol, mcoef, kcoef, mass, inv_mass, pinv, lu, r, z, p, q, tol, maxit,
         for k in range(3):
             p[i, k] = z[i, k]
             rz += r[i, k] * z[i, k]
-    rj = _jacobi_norm(r, pinv) if factors else rz
+    rj = bj if factors else rz
     if not (rz > 0.0 and rj > 0.0):
         return 0
     stop = tol * tol * rj
@@ -437,11 +467,14 @@ def _pcg(b, sol, mcoef, kcoef, mass, inv_mass, pinv, lu, r, z, p, q, tol, maxit,
                 q[i, k] = (mcoef * mass[i] * p[i, k] + kcoef * q[i, k]) if free else 0.0
                 pq += p[i, k] * q[i, k]
         alpha = rz / pq
+        rj = 0.0
         for i in range(n):
             for k in range(3):
                 sol[i, k] += alpha * p[i, k]
                 r[i, k] -= alpha * q[i, k]
-        if factors and _jacobi_norm(r, pinv) <= stop:
+            if factors:
+                rj += _block_norm(pinv, r, i)
+        if factors and rj <= stop:
             break
         _precondition(r, z, inv_mass, pinv, lu)
         rz_new = 0.0
@@ -460,8 +493,8 @@ def _pcg(b, sol, mcoef, kcoef, mass, inv_mass, pinv, lu, r, z, p, q, tol, maxit,
 
 @njit(cache=True)
 def implicit_step(x, v, acc1, f, f_ext, mass, inv_mass, damping, dt, b0, b1, g0, g1, newton_iterations,
-                  newton_tol, cg_tol, cg_max, edges, l0, c, a, hinges, theta0, kb, faces, kv, v0, work, blk,
-                  pinv, ek, ed, hg, hk, gv, stats, lu):
+                  newton_tol, cg_tol, cg_max, edges, l0, c, a, hinges, cos0, sin0, kb, faces, kv, v0, work,
+                  blk, pinv, ek, ed, hg, hk, gv, stats, lu):
     """One implicit step of ``m x'' = F_int(x) + F_ext - damping m x'`` (F_ext constant over the step).
 
     ``x_1 = x_0 + dt v_0 + dt^2 (b0 a_0 + b1 a_1)``, ``v_1 = v_0 + dt (g0 a_0 + g1 a_1)``: backward Euler
@@ -478,14 +511,17 @@ def implicit_step(x, v, acc1, f, f_ext, mass, inv_mass, damping, dt, b0, b1, g0,
     ``cg_max`` iterations). At most
     ``newton_iterations`` iterations; stops earlier once the preconditioned residual norm falls below
     ``newton_tol`` times the first one. ``f`` holds F_int(x_0) on entry and F_int(x_1) on exit.
-    ``work`` (9, N, 3), ``blk`` and ``pinv`` (N, 6) are scratch; ``stats`` (2,) int receives the Newton
+    ``work`` (10, N, 3), ``blk`` and ``pinv`` (N, 6) are scratch; ``stats`` (2,) int receives the Newton
     and the total CG iterations.
-    Clamped nodes (``inv_mass == 0``) keep x and v = 0. Returns the elastic energy at x_1.
+    Clamped nodes (``inv_mass == 0``) keep x and v = 0. ``cos0``, ``sin0``: cos and sin of the rest
+    dihedral angles (:func:`elastic_state`, which gives the forces and the tangent of each Newton
+    iterate in one pass). Returns the elastic energy at x_1.
     """
     n = x.shape[0]
-    xn, vn, an, dl, res, r, z, p, step = (work[0], work[1], work[2], work[3], work[4], work[5], work[6],
-                                          work[7], work[8])
+    xn, vn, an, dl, res, r, z, p, step, q = (work[0], work[1], work[2], work[3], work[4], work[5], work[6],
+                                             work[7], work[8], work[9])
     bdt2 = b1 * dt * dt
+    ibdt2 = 1.0 / bdt2
     mcoef = 1.0 + damping * g1 * dt
     for i in range(n):
         im = inv_mass[i]
@@ -495,48 +531,62 @@ def implicit_step(x, v, acc1, f, f_ext, mass, inv_mass, damping, dt, b0, b1, g0,
             an[i, k] = (im * (f[i, k] + f_ext[i, k]) - damping * vn[i, k]) if im > 0.0 else 0.0
             pred = dt * vn[i, k] + (dt * dt * b1 * acc1[i, k] if b0 == 0.0 else 0.0)
             dl[i, k] = pred if im > 0.0 else 0.0
-    q = x  # scratch for the CG's K p: x is rebuilt from xn + dl afterwards
+            x[i, k] = xn[i, k] + dl[i, k]
     total_cg = 0
     first = 0.0
     it = 0
+    energy = 0.0
+    current = False  # f and energy are those of x (= xn + dl throughout)
+    done = False  # v and acc1 are those of dl
     while it < newton_iterations:
-        for i in range(n):
-            for k in range(3):
-                x[i, k] = xn[i, k] + dl[i, k]
-        network_forces(x, edges, l0, c, a, hinges, theta0, kb, faces, kv, v0, f)
-        kvc = tangent_stiffness(x, edges, l0, c, a, hinges, theta0, kb, faces, kv, v0, ek, ed, hg, hk, gv,
-                                blk)
-        _invert_blocks(blk, mass, mcoef, bdt2, inv_mass, pinv)
+        energy, kvc = elastic_state(x, edges, l0, c, a, hinges, cos0, sin0, kb, faces, kv, v0, f, True, ek,
+                                    ed, hg, hk, gv, blk)
+        current = True
         norm = 0.0
         for i in range(n):
             m = mass[i]
-            free = inv_mass[i] > 0.0
+            if inv_mass[i] <= 0.0:
+                for k in range(6):
+                    pinv[i, k] = 0.0
+                for k in range(3):
+                    res[i, k] = 0.0
+                continue
+            _invert_block(blk, mcoef * m, bdt2, pinv, i)
             for k in range(3):
-                acc = (dl[i, k] - dt * vn[i, k] - dt * dt * b0 * an[i, k]) / bdt2
+                acc = (dl[i, k] - dt * vn[i, k] - dt * dt * b0 * an[i, k]) * ibdt2
                 vel = vn[i, k] + dt * g0 * an[i, k] + dt * g1 * acc
-                rr = bdt2 * (m * acc + damping * m * vel - f[i, k] - f_ext[i, k]) if free else 0.0
-                res[i, k] = -rr
-            _apply_block(pinv, res, r, i)
-            for k in range(3):
-                norm += res[i, k] * r[i, k]
+                res[i, k] = -(bdt2 * (m * acc + damping * m * vel - f[i, k] - f_ext[i, k]))
+            norm += _block_norm(pinv, res, i)
         it += 1
         if it == 1:
             first = norm
         elif norm <= newton_tol * newton_tol * first:
             it -= 1
             break
-        total_cg += _pcg(res, step, mcoef, bdt2, mass, inv_mass, pinv, lu, r, z, p, q, cg_tol, cg_max, edges,
-                         ek, ed, hinges, hg, hk, gv, kvc)
+        total_cg += _pcg(res, norm, step, mcoef, bdt2, mass, inv_mass, pinv, lu, r, z, p, q, cg_tol, cg_max,
+                         edges, ek, ed, hinges, hg, hk, gv, kvc)
+        done = it == newton_iterations
         for i in range(n):
+            free = inv_mass[i] > 0.0
             for k in range(3):
                 dl[i, k] += step[i, k]
-    for i in range(n):
-        for k in range(3):
-            x[i, k] = xn[i, k] + dl[i, k]
-            acc = (dl[i, k] - dt * vn[i, k] - dt * dt * b0 * an[i, k]) / bdt2 if inv_mass[i] > 0.0 else 0.0
-            v[i, k] = vn[i, k] + dt * g0 * an[i, k] + dt * g1 * acc
-            acc1[i, k] = acc
-    energy = network_forces(x, edges, l0, c, a, hinges, theta0, kb, faces, kv, v0, f)
+                x[i, k] = xn[i, k] + dl[i, k]
+                if done:
+                    acc = (dl[i, k] - dt * vn[i, k] - dt * dt * b0 * an[i, k]) * ibdt2 if free else 0.0
+                    v[i, k] = vn[i, k] + dt * g0 * an[i, k] + dt * g1 * acc
+                    acc1[i, k] = acc
+        current = False
+    if not done:  # an early Newton exit
+        for i in range(n):
+            free = inv_mass[i] > 0.0
+            for k in range(3):
+                acc = (dl[i, k] - dt * vn[i, k] - dt * dt * b0 * an[i, k]) * ibdt2 if free else 0.0
+                v[i, k] = vn[i, k] + dt * g0 * an[i, k] + dt * g1 * acc
+                acc1[i, k] = acc
+    if not current:  # (an early Newton exit has them already)
+        e2, e1, e3 = np.empty((0, 2)), np.empty(0), np.empty((0, 4, 3))
+        energy, _kvc = elastic_state(x, edges, l0, c, a, hinges, cos0, sin0, kb, faces, kv, v0, f, False, e2,
+                                     e2, e3, e1, e2, e2)
     stats[0] = it
     stats[1] = total_cg
     return energy

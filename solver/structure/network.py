@@ -157,6 +157,7 @@ class SpringNetwork:
         g = np.zeros((4, 3))
         self._theta0 = np.array([K.dihedral_gradient(x0, hg[0], hg[1], hg[2], hg[3], g) for hg in hinges])
         self._theta0 = self._theta0.reshape(len(hinges))
+        self._cos0, self._sin0 = np.cos(self._theta0), np.sin(self._theta0)  # the kernels' form of theta0
         h_hinge = h[hinges].mean(axis=1) if len(hinges) else np.zeros(0)
         nu = POISSON_RATIO_NETWORK
         rigidity = mat.bending_kPa * 1e3 * stiffness_factor * h_hinge ** 3 / (12 * (1 - nu ** 2))
@@ -193,8 +194,10 @@ class SpringNetwork:
     def forces(self, x: np.ndarray, out: np.ndarray) -> float:
         """Internal forces -dE/dx into ``out`` (N, 3); returns the elastic energy E (J)."""
         m = self.mesh
-        return K.network_forces(x, m.edges, self._l0, self._c, self._a, m.hinges, self._theta0, self._kb,
-                                m.faces, self._kv, self._v0, out)
+        e1, e2, e3 = np.empty(0), np.empty((0, 2)), np.empty((0, 4, 3))  # no tangent wanted
+        energy, _ = K.elastic_state(x, m.edges, self._l0, self._c, self._a, m.hinges, self._cos0, self._sin0,
+                                    self._kb, m.faces, self._kv, self._v0, out, False, e2, e2, e3, e1, e2, e2)
+        return float(energy)
 
     def energy(self, x: np.ndarray) -> float:
         return self.forces(x, np.empty_like(x))
@@ -252,8 +255,9 @@ class SpringNetwork:
         m = self.mesh
         if self._implicit_work is None:
             n, ne, nh = m.n_nodes, len(m.edges), len(m.hinges)
-            self._implicit_work = (np.zeros((9, n, 3)), np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((ne, 2)),
-                                   np.zeros((ne, 3)), np.zeros((nh, 4, 3)), np.zeros(nh), np.zeros((n, 3)))
+            self._implicit_work = (np.zeros((10, n, 3)), np.zeros((n, 6)), np.zeros((n, 6)),
+                                   np.zeros((ne, 2)), np.zeros((ne, 3)), np.zeros((nh, 4, 3)), np.zeros(nh),
+                                   np.zeros((n, 3)))
         work, blk, pinv, ek, ed, hg, hk, gv = self._implicit_work
         b0, b1, g0, g1 = INTEGRATORS[self.integrator]
         lu: tuple[np.ndarray, ...] = NO_FACTORS
@@ -278,8 +282,8 @@ class SpringNetwork:
                                         self.newton_iterations,
                                         self.newton_tolerance, self.linear_tolerance,
                                         self.max_linear_iterations, m.edges, self._l0, self._c, self._a,
-                                        m.hinges, self._theta0, self._kb, m.faces, self._kv, self._v0, work,
-                                        blk, pinv, ek, ed, hg, hk, gv, self._stats, lu)
+                                        m.hinges, self._cos0, self._sin0, self._kb, m.faces, self._kv,
+                                        self._v0, work, blk, pinv, ek, ed, hg, hk, gv, self._stats, lu)
         self.last_newton_iterations = int(self._stats[0])
         self.last_linear_iterations = int(self._stats[1])
         if self.linear_solver == "factorised" and (

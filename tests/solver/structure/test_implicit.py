@@ -64,6 +64,31 @@ def test_tangent_stiffness_is_the_hessian_where_the_projection_is_inactive():
     assert np.linalg.norm(kp - hp) / np.linalg.norm(hp) < 1e-5
 
 
+def test_one_pass_state_equals_forces_and_tangent():
+    """``elastic_state`` with the tangent (one pass, as each Newton iterate of ``implicit_step`` calls it)
+    gives the forces and energy of its forces-only mode bit for bit, and the coefficients of
+    ``tangent_stiffness`` (volume term on, strained and bent sphere)."""
+    net = sphere(sub=2)
+    m = net.mesh
+    x = net.x + 0.1 * float(np.mean(net._l0)) * np.random.default_rng(4).standard_normal(net.x.shape)
+    ne, nh, n = len(m.edges), len(m.hinges), m.n_nodes
+    arrays = [(np.zeros((ne, 2)), np.zeros((ne, 3)), np.zeros((nh, 4, 3)), np.zeros(nh), np.zeros((n, 3)),
+               np.zeros((n, 6))) for _ in range(2)]
+    geometry = (m.edges, net._l0, net._c, net._a, m.hinges)
+    rest = (net._kb, m.faces, net._kv, net._v0)
+    f1, f0 = np.zeros_like(x), np.zeros_like(x)
+    e1, kvc1 = K.elastic_state(x, *geometry, net._cos0, net._sin0, *rest, f1, True, *arrays[0])
+    e2, e3 = np.empty((0, 2)), np.empty((0, 4, 3))
+    e0, kvc0 = K.elastic_state(x, *geometry, net._cos0, net._sin0, *rest, f0, False, e2, e2, e3, np.empty(0),
+                               e2, e2)
+    assert e1 == e0 and np.array_equal(f1, f0) and kvc0 == 0.0
+    kvc = K.tangent_stiffness(x, *geometry, net._theta0, *rest, *arrays[1])
+    assert kvc == kvc1 == net._kv / net._v0
+    for fused, separate in zip(arrays[0], arrays[1], strict=True):
+        np.testing.assert_allclose(fused, separate, rtol=1e-14, atol=1e-14 * np.abs(separate).max())
+    assert (arrays[0][3] > 0).any() and (arrays[0][0][:, 0] > 0).any()  # hinges and tension: not trivial
+
+
 def _run(net: SpringNetwork, v0: np.ndarray, load: np.ndarray, dt: float, steps: int) -> np.ndarray:
     net.set_positions(net.x, v0)
     for _ in range(steps):

@@ -9,6 +9,7 @@ import pytest
 
 from solver.errors import InputError, SolverDiverged
 from solver.structure import MembraneMaterial, SpringNetwork, grid_surface, icosphere
+from solver.structure import kernels as K
 
 R = 5e-3
 
@@ -56,6 +57,31 @@ def test_forces_are_minus_energy_gradient(build):
     g = fd_gradient(net, x, 1e-6 * length)
     rel = np.linalg.norm(f + g) / np.linalg.norm(g)
     assert rel < 1e-6, f"spring forces differ from -dE/dx by {rel:.2e} (relative)"
+
+
+def _dihedral_angles(x: np.ndarray, hinges: np.ndarray) -> np.ndarray:
+    """Signed dihedral angles, written out independently of the kernels (numpy, atan2)."""
+    x1, x2, x3, x4 = (x[hinges[:, k]] for k in range(4))
+    e = x4 - x3
+    n1, n2 = np.cross(x1 - x3, x1 - x4), np.cross(x2 - x4, x2 - x3)
+    return np.arctan2(np.einsum("ij,ij->i", np.cross(n1, n2), e) / np.linalg.norm(e, axis=1),
+                      np.einsum("ij,ij->i", n1, n2))
+
+
+@pytest.mark.parametrize("amplitude, tol", [(1e-3, 1e-13), (1e-7, 1e-9)])
+def test_bending_energy_is_accurate_near_the_rest_angles(amplitude, tol):
+    """sum kb (1 - cos(theta - theta0)) against 2 kb sin^2(d / 2) with d from independent atan2 angles, for
+    hinges bent by ~7e-3 and ~7e-7 rad (measured relative errors 6e-16 and 3e-11; the kernel's former
+    1 - cos d had 7e-13 and 1e-4: all digits below 1e-16 of cos d were lost)."""
+    net = sphere_network()
+    m = net.mesh
+    x = net.x + amplitude * float(np.mean(net._l0)) * np.random.default_rng(3).standard_normal(net.x.shape)
+    d = _dihedral_angles(x, m.hinges) - _dihedral_angles(m.nodes, m.hinges)
+    reference = float(np.sum(net._kb * 2.0 * np.sin(0.5 * d) ** 2))
+    f = np.zeros_like(x)
+    e = K.network_forces(x, m.edges, net._l0, 0.0 * net._c, net._a, m.hinges, net._theta0, net._kb, m.faces,
+                         0.0, 1.0, f)  # c = 0: the bending energy alone
+    assert abs(e - reference) < tol * reference
 
 
 def test_rigid_motion_has_no_energy_or_force():
