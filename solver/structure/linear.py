@@ -229,24 +229,75 @@ def nested_dissection(n_nodes: int, row: np.ndarray, col: np.ndarray) -> np.ndar
     return np.asarray(perm, dtype=np.int64)
 
 
-def supernodal_factors(lp: np.ndarray, li: np.ndarray, lx: np.ndarray) -> tuple[np.ndarray, ...]:
-    """``(sn, rp, rows, vp, vals)`` of :func:`apply_lu` from ``L`` by 3 x 3 node blocks (block-CSR
-    ``lp, li, lx``, rows sorted, the diagonal block last in each row). The supernodes are the
-    fundamental ones of the node pattern: node ``j + 1`` joins ``j``'s when it is ``j``'s parent in the
-    elimination tree and its column has the rows of ``j``'s less ``j + 1`` (so no zeros are padded)."""
+def elimination_tree(lp: np.ndarray, li: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``parent`` (N,) of each node column of ``L`` in the elimination tree (its first row below the
+    diagonal; -1 at a root) and ``count`` (N,), the blocks of each column (the diagonal one included),
+    from ``L``'s pattern by 3 x 3 node blocks (block-CSR ``lp, li``)."""
     n = len(lp) - 1
     brow = np.repeat(np.arange(n), np.diff(lp))
     bcol = li.astype(np.int64)
-    cc = np.bincount(bcol, minlength=n)  # blocks per column, the diagonal one included
-    parent = np.full(n, -1)
-    t = np.lexsort((brow, bcol))  # by column, then row: the diagonal first, then the parent
-    first = np.searchsorted(bcol[t], np.arange(n))
-    has = cc > 1
-    parent[has] = brow[t][first[has] + 1]
+    below = brow > bcol
+    parent = np.full(n, n, np.int64)
+    np.minimum.at(parent, bcol[below], brow[below])
+    parent[parent == n] = -1
+    return parent, np.bincount(bcol, minlength=n)
+
+
+def postorder(parent: np.ndarray) -> np.ndarray:
+    """A postorder of the forest ``parent`` (children in increasing order before their parent): an
+    ordering with the same factor, in which each subtree's nodes are consecutive."""
+    n = len(parent)
+    kids: list[list[int]] = [[] for _ in range(n)]
+    roots: list[int] = []
+    for j, pj in enumerate(parent.tolist()):
+        (kids[pj] if pj >= 0 else roots).append(j)
+    out: list[int] = []
+    for r in roots:
+        stack = [(r, 0)]
+        while stack:
+            v, i = stack.pop()
+            if i < len(kids[v]):
+                stack.append((v, i + 1))
+                stack.append((kids[v][i], 0))
+            else:
+                out.append(v)
+    return np.array(out, dtype=np.int64)
+
+
+def supernodes(parent: np.ndarray, count: np.ndarray, relax: float = 0.1) -> np.ndarray:
+    """Supernode boundaries ``sn`` (S + 1,) of :func:`apply_lu` from the elimination tree: the
+    fundamental supernodes (node ``j + 1`` joins ``j``'s when it is ``j``'s parent and its column has
+    ``j``'s rows less ``j + 1``), each merged into the run before it when the run's last node has it as
+    parent and the merged panel stores at most ``1 + relax`` times the blocks of ``L`` it holds (the
+    rest explicit zeros): fewer, wider supernodes for a few padded zeros."""
+    n = len(parent)
     j = np.arange(n - 1)
     new = np.ones(n, bool)
-    new[1:] = ~((parent[j] == j + 1) & (cc[j] == cc[j + 1] + 1))
-    sn = np.append(np.flatnonzero(new), n).astype(np.int64)
+    new[1:] = ~((parent[j] == j + 1) & (count[j] == count[j + 1] + 1))
+    starts = np.flatnonzero(new).tolist()
+    out, g0, held = [0], 0, 0
+    for a, b in zip(starts, [*starts[1:], n], strict=True):
+        blocks = (b - a) * int(count[a]) - (b - a) * (b - a - 1) // 2
+        if a > 0 and parent[a - 1] == a:
+            w = b - g0
+            if w * (w + 1) // 2 + w * (int(count[b - 1]) - 1) <= (1.0 + relax) * (held + blocks):
+                held += blocks
+                continue
+        if a > 0:
+            out.append(a)
+        g0, held = a, blocks
+    out.append(n)
+    return np.array(out, dtype=np.int64)
+
+
+def supernodal_factors(lp: np.ndarray, li: np.ndarray, lx: np.ndarray,
+                       sn: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``(sn, rp, rows, vp, vals)`` of :func:`apply_lu` from ``L`` by 3 x 3 node blocks (block-CSR
+    ``lp, li``, values ``lx``) and the supernode boundaries ``sn`` (consecutive runs of nodes): each
+    supernode's panel has the union of its columns' rows below it, zeros where a column has none."""
+    n = len(lp) - 1
+    brow = np.repeat(np.arange(n), np.diff(lp))
+    bcol = li.astype(np.int64)
     ns = len(sn) - 1
     s = np.repeat(np.arange(ns), np.diff(sn))[bcol]  # supernode of each block
     c0, c1 = sn[s], sn[s + 1]
@@ -294,6 +345,7 @@ class FactorisedPreconditioner:
         assemble_blocks(p.data, p.diag, p.edge_ij, p.edge_ji, p.hinge, p.row, p.col, edges, ek, ed, hinges,
                         hk, hg, mass, inv_mass, mcoef, kcoef)
         n = p.n_nodes
+        first = self.order is None
         if self.order is None:  # nested dissection of the node graph (once per mesh): L keeps 3 x 3 blocks
             self.order = nested_dissection(n, p.row, p.col)
         q = (3 * self.order[:, None] + np.arange(3)).ravel()
@@ -301,15 +353,28 @@ class FactorisedPreconditioner:
                   options=dict(SymmetricMode=True))
         if not (np.array_equal(lu.perm_r, np.arange(3 * n)) and np.array_equal(lu.perm_c, np.arange(3 * n))):
             raise RuntimeError("the symmetric factorisation pivoted (J is not positive definite?)")
-        low = sp.bsr_matrix(sp.tril(lu.L, k=0, format="csr"), blocksize=(3, 3))  # U = D L^T: only L kept
-        low.sort_indices()
-        lp, li = low.indptr.astype(np.int64), low.indices.astype(np.int32)
+        low = sp.tril(lu.L, k=0, format="csr")  # U = D L^T: only L kept
+        d = lu.U.diagonal()
+        blocks = sp.bsr_matrix(low, blocksize=(3, 3))
+        blocks.sort_indices()
+        lp, li = blocks.indptr.astype(np.int64), blocks.indices.astype(np.int32)
+        parent, count = elimination_tree(lp, li)
+        if first:  # postorder the elimination tree (same factor, renumbered): subtrees consecutive
+            post = postorder(parent)
+            qp = (3 * post[:, None] + np.arange(3)).ravel()
+            lowp = low[qp][:, qp] if not np.array_equal(post, np.arange(n)) else None
+            if lowp is not None and sp.triu(lowp, k=1).nnz == 0:
+                self.order, low, d = self.order[post], lowp.tocsr(), d[qp]
+                blocks = sp.bsr_matrix(low, blocksize=(3, 3))
+                blocks.sort_indices()
+                lp, li = blocks.indptr.astype(np.int64), blocks.indices.astype(np.int32)
+                parent, count = elimination_tree(lp, li)
         if not np.array_equal(li[lp[1:] - 1], np.arange(n)):
             raise RuntimeError("a block row of L does not end with its diagonal block")
         # float32 values, int32 rows (sums in float64): the sweeps stream L from memory, and a
         # preconditioner needs no more than single precision
-        self.arrays = (*supernodal_factors(lp, li, low.data.astype(np.float32)),
-                       lu.U.diagonal().reshape(n, 3).astype(np.float64), self.order, np.zeros((n, 3)))
-        self.nnz_factors = int(low.data.size)
+        self.arrays = (*supernodal_factors(lp, li, blocks.data.astype(np.float32), supernodes(parent, count)),
+                       d.reshape(n, 3).astype(np.float64), self.order, np.zeros((n, 3)))
+        self.nnz_factors = int(blocks.data.size)
         self.key = (float(mcoef), float(kcoef))
         self.factorisations += 1

@@ -84,7 +84,7 @@ def test_supernodal_apply_is_the_triangular_solves_with_the_factors(make):
     SuperLU's own factors of the reordered J (L rounded to float32 as stored), to float64 rounding
     (measured <= 4e-15): on a clamped sheet (81 nodes, 32 clamped: z = r / m there), a 162-node and a
     2562-node sphere. The supernodes cover the nodes in order, some span many nodes, and the panels
-    pad no zeros beyond L's 3 x 3 blocks."""
+    pad at most 10 % zeros to L's 3 x 3 blocks (relaxed supernodes)."""
     net = make()
     m = net.mesh
     n = m.n_nodes
@@ -110,7 +110,7 @@ def test_supernodal_apply_is_the_triangular_solves_with_the_factors(make):
     sn, rp, rows, vp, vals = pre.arrays[:5]
     assert sn[0] == 0 and sn[-1] == n and np.all(np.diff(sn) > 0) and len(rp) == len(sn) == len(vp)
     assert np.diff(sn).max() >= (5 if n < 100 else 40)
-    assert len(vals) == vp[-1] <= pre.nnz_factors
+    assert len(vals) == vp[-1] <= 1.1 * pre.nnz_factors  # relaxed supernodes: a few zeros padded
     for s in range(len(sn) - 1):  # the rows below each supernode: sorted, below it
         below = rows[rp[s]:rp[s + 1]]
         assert np.all(np.diff(below) > 0) and (len(below) == 0 or below[0] >= sn[s + 1])
