@@ -28,11 +28,19 @@ from solver.structure.linear import apply_lu
 
 @njit(cache=True, inline="always")
 def edge_energy(eps, c, a):
-    """W(eps) and dW/deps for one edge: Fung if a > 0, else c eps^2 / 2 (c = k l0^2)."""
+    """W(eps), dW/deps and d^2W/deps^2 for one edge: Fung if a > 0, else c eps^2 / 2 (c = k l0^2).
+
+    ``exp(a eps^2) - 1`` by its series below ``a eps^2 = 1e-3`` (the terms left out are below 2e-18 of
+    it) and ``expm1`` above: no cancellation in the energy of small strains, and cheaper than exp."""
     if a > 0.0:
-        ex = math.exp(a * eps * eps)
-        return 0.5 * c * (ex - 1.0), c * a * eps * ex
-    return 0.5 * c * eps * eps, c * eps
+        u = a * eps * eps
+        if u < 1e-3:
+            em1 = u * (1.0 + u * (0.5 + u * (1.0 / 6.0 + u * (1.0 / 24.0 + u * (1.0 / 120.0)))))
+        else:
+            em1 = math.expm1(u)
+        ex = 1.0 + em1
+        return 0.5 * c * em1, c * a * eps * ex, c * a * ex * (1.0 + 2.0 * u)
+    return 0.5 * c * eps * eps, c * eps, c
 
 
 @njit(cache=True)
@@ -75,17 +83,11 @@ def elastic_state(x, edges, l0, c, a, hinges, cos0, sin0, kb, faces, kv, v0, f, 
         dz = x[i, 2] - x[j, 2]
         r2 = dx * dx + dy * dy + dz * dz
         r0 = l0[e] * l0[e]
-        eps = 0.5 * (r2 / r0 - 1.0)
-        ce, ae = c[e], a[e]
-        if ae > 0.0:
-            ex = math.exp(ae * eps * eps)
-            energy += 0.5 * ce * (ex - 1.0)
-            dw = ce * ae * eps * ex
-        else:
-            energy += 0.5 * ce * eps * eps
-            dw = ce * eps
-            ex = 1.0
-        s = -dw / r0
+        ir0 = 1.0 / r0
+        eps = 0.5 * (r2 - r0) * ir0
+        w, dw, d2w = edge_energy(eps, c[e], a[e])
+        energy += w
+        s = -dw * ir0
         f[i, 0] += s * dx
         f[i, 1] += s * dy
         f[i, 2] += s * dz
@@ -93,9 +95,8 @@ def elastic_state(x, edges, l0, c, a, hinges, cos0, sin0, kb, faces, kv, v0, f, 
         f[j, 1] -= s * dy
         f[j, 2] -= s * dz
         if tangent:
-            d2w = ce * ae * ex * (1.0 + 2.0 * ae * eps * eps) if ae > 0.0 else ce
             k0 = max(-s, 0.0)  # max(W', 0) / l0^2
-            k1 = d2w / (r0 * r0)
+            k1 = d2w * ir0 * ir0
             ek[e, 0] = k0
             ek[e, 1] = k1
             ed[e, 0] = dx
@@ -233,13 +234,8 @@ def stiffness_bound(x, edges, l0, c, a, hinges, kb, inv_mass, work):
         for k in range(3):
             r2 += (x[i, k] - x[j, k]) ** 2
         r0 = l0[e] * l0[e]
-        eps = 0.5 * (r2 / r0 - 1.0)
-        w, dw = edge_energy(eps, c[e], a[e])
-        if a[e] > 0.0:
-            ex = math.exp(a[e] * eps * eps)
-            d2w = c[e] * a[e] * ex * (1.0 + 2.0 * a[e] * eps * eps)
-        else:
-            d2w = c[e]
+        eps = 0.5 * (r2 - r0) / r0
+        _w, dw, d2w = edge_energy(eps, c[e], a[e])
         ks = (d2w * r2 / r0 + abs(dw)) / r0 + abs(dw) / r0
         work[i] += ks
         work[j] += ks

@@ -84,6 +84,20 @@ def test_bending_energy_is_accurate_near_the_rest_angles(amplitude, tol):
     assert abs(e - reference) < tol * reference
 
 
+def test_fung_edge_energy_is_accurate_at_small_and_large_strain():
+    """W = c/2 (exp(a eps^2) - 1) and its derivatives against expm1, on both sides of the kernel's switch
+    from the series to expm1 (a eps^2 = 1e-3): relative 1e-15 (a plain exp - 1 is off by ~1e-11 at
+    eps = 1e-3)."""
+    c, a = 2.0, 7.5
+    for eps in (1e-6, -1e-3, 1.15e-2, 1.16e-2, 0.1, -0.3):
+        w, dw, d2w = K.edge_energy(eps, c, a)
+        u = a * eps * eps
+        ex = math.exp(u)
+        ref = (0.5 * c * math.expm1(u), c * a * eps * ex, c * a * ex * (1.0 + 2.0 * u))
+        assert np.allclose((w, dw, d2w), ref, rtol=1e-15, atol=0.0), (eps, (w, dw, d2w), ref)
+    assert K.edge_energy(0.01, 3.0, 0.0) == (0.5 * 3.0 * 0.01 * 0.01, 3.0 * 0.01, 3.0)  # linear limit
+
+
 def test_rigid_motion_has_no_energy_or_force():
     net = sphere_network(kv=2e4)
     c, s = math.cos(0.7), math.sin(0.7)
