@@ -162,7 +162,7 @@ def apply_lu(r, z, lu):
                 acc += row[j] * xs[j]
             xs[i] -= acc
         pb = base + w * (w - 1) // 2
-        if w == 3:  # one node (most supernodes): 3 x 3 blocks, no inner loop
+        if w == 3:  # a single node (about half the supernodes): 3 x 3 blocks, no inner loop
             x0, x1, x2 = xs[0], xs[1], xs[2]
             pan = vals[pb:pb + 9 * m]
             for q in range(m):
@@ -335,6 +335,7 @@ class FactorisedPreconditioner:
     def __init__(self, n_nodes: int, edges: np.ndarray, hinges: np.ndarray):
         self.pattern = TangentPattern(n_nodes, edges, hinges)
         self.order: np.ndarray | None = None  # node ordering, on the first factorisation
+        self._postordered = False  # order postordered along the elimination tree (first factors)
         self.arrays: tuple[np.ndarray, ...] | None = None
         self.key = (np.nan, np.nan)
         self.factorisations = 0
@@ -345,7 +346,6 @@ class FactorisedPreconditioner:
         assemble_blocks(p.data, p.diag, p.edge_ij, p.edge_ji, p.hinge, p.row, p.col, edges, ek, ed, hinges,
                         hk, hg, mass, inv_mass, mcoef, kcoef)
         n = p.n_nodes
-        first = self.order is None
         if self.order is None:  # nested dissection of the node graph (once per mesh): L keeps 3 x 3 blocks
             self.order = nested_dissection(n, p.row, p.col)
         q = (3 * self.order[:, None] + np.arange(3)).ravel()
@@ -359,7 +359,8 @@ class FactorisedPreconditioner:
         blocks.sort_indices()
         lp, li = blocks.indptr.astype(np.int64), blocks.indices.astype(np.int32)
         parent, count = elimination_tree(lp, li)
-        if first:  # postorder the elimination tree (same factor, renumbered): subtrees consecutive
+        if not self._postordered:  # postorder the elimination tree (same factor renumbered): subtrees
+            self._postordered = True  # consecutive, so that relaxed supernodes merge them
             post = postorder(parent)
             qp = (3 * post[:, None] + np.arange(3)).ravel()
             lowp = low[qp][:, qp] if not np.array_equal(post, np.arange(n)) else None
