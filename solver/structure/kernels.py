@@ -53,21 +53,22 @@ def network_forces(x, edges, l0, c, a, hinges, theta0, kb, faces, kv, v0, f):
     """
     e2, e1, e3 = np.empty((0, 2)), np.empty(0), np.empty((0, 4, 3))
     energy, _kvc = elastic_state(x, edges, l0, c, a, hinges, np.cos(theta0), np.sin(theta0), kb, faces, kv,
-                                 v0, f, False, e2, e2, e3, e1, e2, e2)
+                                 v0, f, e2, e2, e3, e1, e2, e2)
     return energy
 
 
 @njit(cache=True)
-def elastic_state(x, edges, l0, c, a, hinges, cos0, sin0, kb, faces, kv, v0, f, tangent, ek, ed, hg, hk, gv,
-                  diag):
-    """One pass over the edges, hinges (and faces): the forces ``f`` = -dE/dx, and if ``tangent`` the
-    coefficients of the tangent stiffness (``ek, ed, hg, hk, gv, diag``, as :func:`tangent_stiffness`)
-    at ``x``. ``cos0``, ``sin0`` are cos and sin of the rest angles ``theta0`` (then ``cos(theta -
-    theta0)`` and ``sin(theta - theta0)`` follow from those of theta without an atan2). Returns
-    ``(E, kV / V0)`` (the second 0 without the tangent or the volume term); without ``tangent`` the
-    coefficient arrays are not touched (they may be empty).
+def elastic_state(x, edges, l0, c, a, hinges, cos0, sin0, kb, faces, kv, v0, f, ek, ed, hg, hk, gv, diag):
+    """One pass over the edges, hinges (and faces): the forces ``f`` = -dE/dx at ``x`` and, unless
+    ``diag`` is empty, the coefficients of the tangent stiffness (``ek, ed, hg, hk, gv, diag``, as
+    :func:`tangent_stiffness`); with an empty ``diag`` (forces only) the coefficient arrays are not
+    touched and may be empty too (the choice is by shape, not by a flag, so that one compiled version
+    serves both). ``cos0``, ``sin0`` are cos and sin of the rest angles ``theta0`` (``cos(theta -
+    theta0)`` and ``sin(theta - theta0)`` then follow from those of theta without an atan2). Returns
+    ``(E, kV / V0)`` (the second 0 without the tangent or the volume term).
     """
     n = x.shape[0]
+    tangent = diag.shape[0] > 0
     for i in range(n):
         f[i, 0] = 0.0
         f[i, 1] = 0.0
@@ -280,7 +281,7 @@ def verlet_substeps(x, v, f, f_ext, inv_mass, damping, dt, nsub, edges, l0, c, a
                 vh = (v[i, k] * (1.0 - h * damping) + h * (f[i, k] + f_ext[i, k]) * im) if im > 0.0 else 0.0
                 v[i, k] = vh
                 x[i, k] += dt * vh
-        energy, _kvc = elastic_state(x, edges, l0, c, a, hinges, cos0, sin0, kb, faces, kv, v0, f, False, e2,
+        energy, _kvc = elastic_state(x, edges, l0, c, a, hinges, cos0, sin0, kb, faces, kv, v0, f, e2,
                                      e2, e3, e1, e2, e2)
         for i in range(n):
             im = inv_mass[i]
@@ -305,7 +306,7 @@ def tangent_stiffness(x, edges, l0, c, a, hinges, theta0, kb, faces, kv, v0, ek,
     (N, 6) receives the 3 x 3 diagonal blocks (xx, yy, zz, xy, yz, zx) for the preconditioner.
     """
     _energy, kvc = elastic_state(x, edges, l0, c, a, hinges, np.cos(theta0), np.sin(theta0), kb, faces, kv,
-                                 v0, np.empty_like(x), True, ek, ed, hg, hk, gv, diag)
+                                 v0, np.empty_like(x), ek, ed, hg, hk, gv, diag)
     return kvc
 
 
@@ -535,7 +536,7 @@ def implicit_step(x, v, acc1, f, f_ext, mass, inv_mass, damping, dt, b0, b1, g0,
     current = False  # f and energy are those of x (= xn + dl throughout)
     done = False  # v and acc1 are those of dl
     while it < newton_iterations:
-        energy, kvc = elastic_state(x, edges, l0, c, a, hinges, cos0, sin0, kb, faces, kv, v0, f, True, ek,
+        energy, kvc = elastic_state(x, edges, l0, c, a, hinges, cos0, sin0, kb, faces, kv, v0, f, ek,
                                     ed, hg, hk, gv, blk)
         current = True
         norm = 0.0
@@ -581,7 +582,7 @@ def implicit_step(x, v, acc1, f, f_ext, mass, inv_mass, damping, dt, b0, b1, g0,
                 acc1[i, k] = acc
     if not current:  # (an early Newton exit has them already)
         e2, e1, e3 = np.empty((0, 2)), np.empty(0), np.empty((0, 4, 3))
-        energy, _kvc = elastic_state(x, edges, l0, c, a, hinges, cos0, sin0, kb, faces, kv, v0, f, False, e2,
+        energy, _kvc = elastic_state(x, edges, l0, c, a, hinges, cos0, sin0, kb, faces, kv, v0, f, e2,
                                      e2, e3, e1, e2, e2)
     stats[0] = it
     stats[1] = total_cg

@@ -196,7 +196,7 @@ class SpringNetwork:
         m = self.mesh
         e1, e2, e3 = np.empty(0), np.empty((0, 2)), np.empty((0, 4, 3))  # no tangent wanted
         energy, _ = K.elastic_state(x, m.edges, self._l0, self._c, self._a, m.hinges, self._cos0, self._sin0,
-                                    self._kb, m.faces, self._kv, self._v0, out, False, e2, e2, e3, e1, e2, e2)
+                                    self._kb, m.faces, self._kv, self._v0, out, e2, e2, e3, e1, e2, e2)
         return float(energy)
 
     def energy(self, x: np.ndarray) -> float:

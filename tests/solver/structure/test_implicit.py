@@ -77,9 +77,9 @@ def test_one_pass_state_equals_forces_and_tangent():
     geometry = (m.edges, net._l0, net._c, net._a, m.hinges)
     rest = (net._kb, m.faces, net._kv, net._v0)
     f1, f0 = np.zeros_like(x), np.zeros_like(x)
-    e1, kvc1 = K.elastic_state(x, *geometry, net._cos0, net._sin0, *rest, f1, True, *arrays[0])
+    e1, kvc1 = K.elastic_state(x, *geometry, net._cos0, net._sin0, *rest, f1, *arrays[0])
     e2, e3 = np.empty((0, 2)), np.empty((0, 4, 3))
-    e0, kvc0 = K.elastic_state(x, *geometry, net._cos0, net._sin0, *rest, f0, False, e2, e2, e3, np.empty(0),
+    e0, kvc0 = K.elastic_state(x, *geometry, net._cos0, net._sin0, *rest, f0, e2, e2, e3, np.empty(0),
                                e2, e2)
     assert e1 == e0 and np.array_equal(f1, f0) and kvc0 == 0.0
     kvc = K.tangent_stiffness(x, *geometry, net._theta0, *rest, *arrays[1])
