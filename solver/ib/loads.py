@@ -20,6 +20,7 @@ kinematic pressure times the density plus ``p_ref_Pa``.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit, prange
 
 from solver.errors import InputError
 from solver.grid.box import Box
@@ -27,6 +28,28 @@ from solver.ib import kernels as K
 
 #: Index offsets of the strain components' locations (0 on faces, 1/2 at centres, per axis).
 _S_OFFSETS = {"c": (0.5, 0.5, 0.5), "xy": (0.0, 0.0, 0.5), "yz": (0.5, 0.0, 0.0), "zx": (0.0, 0.5, 0.0)}
+_KEYS = ("c", "xy", "yz", "zx")
+
+
+@njit(cache=True, parallel=True)
+def probe_stencils(P, origin, h, n, periodic, st_c, phi_c, st_xy, phi_xy, st_yz, phi_yz, st_zx, phi_zx):
+    """The compact MLS stencils (:func:`solver.ib.kernels.mls_stencil9`) of the points ``P`` for the
+    four locations of ``_S_OFFSETS`` at once: each axis has two offsets (0, 1/2), so 6 axis fits
+    instead of 12; the same stencils and weights bit for bit."""
+    for m in prange(P.shape[0]):
+        tx = (P[m, 0] - origin[0]) / h[0]
+        ty = (P[m, 1] - origin[1]) / h[1]
+        tz = (P[m, 2] - origin[2]) / h[2]
+        xf = K._axis(tx + 0.0, n[0], periodic[0])
+        xc = K._axis(tx + 0.5, n[0], periodic[0])
+        yf = K._axis(ty + 0.0, n[1], periodic[1])
+        yc = K._axis(ty + 0.5, n[1], periodic[1])
+        zf = K._axis(tz + 0.0, n[2], periodic[2])
+        zc = K._axis(tz + 0.5, n[2], periodic[2])
+        K._fill9(m, st_c, phi_c, xc, yc, zc)
+        K._fill9(m, st_xy, phi_xy, xf, yf, zc)
+        K._fill9(m, st_yz, phi_yz, xc, yf, zf)
+        K._fill9(m, st_zx, phi_zx, xf, yc, zf)
 
 
 class LoadEvaluator:
@@ -52,9 +75,9 @@ class LoadEvaluator:
         shape = box.padded_shape
         self._S = [np.zeros(shape) for _ in range(6)]  # xx, yy, zz, xy, yz, zx
         self._P = np.zeros((m, 3))
-        self._idx = np.zeros((m, 27, 3), dtype=np.int64)
-        self._phi = np.zeros((m, 27))
-        self._dphi = np.zeros((m, 27, 3))
+        # compact stencils (M, 9) and weights (M, 27) of the probe points, per strain location
+        self._st = {k: np.zeros((m, 9), dtype=np.int32) for k in _KEYS}
+        self._phi = {k: np.zeros((m, 27)) for k in _KEYS}
         self._val = np.zeros(m)
         self._Sm = np.zeros((m, 3, 3))
         self._pw = np.zeros(m)
@@ -63,12 +86,13 @@ class LoadEvaluator:
         self.wss_Pa = np.zeros((m, len(self.sides)))
         self.pressure_Pa = np.zeros((m, len(self.sides)))
 
-    def _stencil(self, key: str) -> None:
-        K.mls_weights(self._P, self._origin, self._h, self._cells, np.asarray(_S_OFFSETS[key]), self._per,
-                      self._idx, self._phi, self._dphi, False)
+    def _stencils(self) -> None:
+        st, phi = self._st, self._phi
+        probe_stencils(self._P, self._origin, self._h, self._cells, self._per, st["c"], phi["c"], st["xy"],
+                       phi["xy"], st["yz"], phi["yz"], st["zx"], phi["zx"])
 
-    def _sample(self, field: np.ndarray, weight: float, out: np.ndarray) -> None:
-        K.interpolate(field, self._idx, self._phi, self._val)
+    def _sample(self, field: np.ndarray, key: str, weight: float, out: np.ndarray) -> None:
+        K.interpolate9(field, self._st[key], self._phi[key], self._val)
         out += weight * self._val
 
     def evaluate(self, fields: dict[str, np.ndarray], X: np.ndarray, normal: np.ndarray, area: np.ndarray,
@@ -88,13 +112,12 @@ class LoadEvaluator:
             for dist, weight in probes:
                 np.multiply(sn, dist * self.probe, out=self._P)
                 self._P += X
-                self._stencil("c")
-                self._sample(fields["p"], weight, self._pw)
+                self._stencils()
+                self._sample(fields["p"], "c", weight, self._pw)
                 for a in range(3):
-                    self._sample(S[a], weight, Sm[:, a, a])
+                    self._sample(S[a], "c", weight, Sm[:, a, a])
                 for key, (a, b), comp in (("xy", (0, 1), 3), ("yz", (1, 2), 4), ("zx", (2, 0), 5)):
-                    self._stencil(key)
-                    self._sample(S[comp], weight, Sm[:, a, b])
+                    self._sample(S[comp], key, weight, Sm[:, a, b])
             Sm[:, 1, 0] = Sm[:, 0, 1]
             Sm[:, 2, 1] = Sm[:, 1, 2]
             Sm[:, 0, 2] = Sm[:, 2, 0]

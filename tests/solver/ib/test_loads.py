@@ -84,3 +84,30 @@ def test_poiseuille_wall_shear_is_exact_and_a_quartic_profile_converges_at_secon
     orders = [math.log2(errs[i] / errs[i + 1]) for i in range(2)]
     assert errs[-1] < 0.04, f"WSS errors {errs}"  # measured 0.34, 0.11, 0.030 (orders 1.7, 1.8)
     assert orders[-1] > 1.6, f"WSS convergence orders {orders} (errors {errs})"
+
+
+def test_probe_stencils_equal_the_per_location_mls_weights_bit_for_bit():
+    """The four strain locations' stencils in one pass (6 axis fits) are the ones ``mls_weights`` gives
+    location by location: indices and weights equal, on a walled box with points near and beyond the
+    walls (clamped stencils) and on a periodic one (wrapped indices)."""
+    from solver.ib.loads import _S_OFFSETS, probe_stencils
+
+    rng = np.random.default_rng(5)
+    for box in (Box((12, 10, 14), (1.2, 1.0, 1.4)), Box((12, 10, 14), (1.2, 1.0, 1.4), default=Periodic())):
+        P = rng.uniform(-0.08, 1.0, (300, 3)) * np.array([1.2, 1.0, 1.4])
+        origin, h = np.asarray(box.origin, float), np.asarray(box.spacing, float)
+        n = np.asarray(box.cells, np.int64)
+        per = np.array([1 if box.is_periodic(a) else 0 for a in range(3)], np.int64)
+        st = {k: np.zeros((len(P), 9), np.int32) for k in _S_OFFSETS}
+        phi = {k: np.zeros((len(P), 27)) for k in _S_OFFSETS}
+        probe_stencils(P, origin, h, n, per, st["c"], phi["c"], st["xy"], phi["xy"], st["yz"], phi["yz"],
+                       st["zx"], phi["zx"])
+        for key, off in _S_OFFSETS.items():
+            idx, dphi = np.zeros((len(P), 27, 3), np.int64), np.zeros((len(P), 27, 3))
+            ref = np.zeros((len(P), 27))
+            K.mls_weights(P, origin, h, n, np.asarray(off), per, idx, ref, dphi, False)
+            compact = np.zeros((len(P), 9), np.int32)
+            K.compact_stencil(idx, compact)
+            assert np.array_equal(st[key], compact), key
+            assert np.array_equal(phi[key], ref, equal_nan=True), key
+        assert np.isfinite(phi["c"]).any() and (phi["c"] != 0).any()
