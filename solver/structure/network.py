@@ -70,7 +70,7 @@ class SpringNetwork:
         ``"cg"`` (the inverse 3 x 3 node blocks, matrix-free only). The CG and its stopping test are the
         same (on the current system, in the block-Jacobi norm); only the preconditioner differs. With
         the factors the CG converges in 1-2 iterations where block Jacobi needs hundreds or stops at the
-        cap; a factorisation costs ~0.5 s at 2.5k nodes and 2.5-5 s at 10k nodes (10M entries of L, 46 MB),
+        cap; a factorisation costs ~0.2 s at 2.5k nodes and ~1.6 s at 10k nodes (8M entries of L, 32 MB),
         once: measured in ``docs/performance-ib.md``.
 
     After an implicit ``advance``: ``last_newton_iterations``, ``last_linear_iterations`` (CG total),
