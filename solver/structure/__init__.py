@@ -12,6 +12,10 @@ Public API
 - :class:`MembraneMaterial` (moduli in kPa, Fung exponents, density, damping).
 - :class:`SpringNetwork`: ``forces(x, out) -> energy``, ``stable_time_step()``,
   ``advance(dt, external_forces) -> substeps``, state ``x, v, f``, ``mass_kg``, ``clamped``.
+- :class:`TetSolid` (:mod:`solver.structure.solid`): the 3D myocardium on linear tetrahedra, Guccione
+  Fung + volume penalty + active fibre stress, same API plus ``active_forces(x, Ta_kPa, out)``,
+  ``advance(dt, external_forces, Ta_kPa)``, ``volume()``, ``cavity_volume(faces)``;
+  :class:`MyocardiumMaterial`, :func:`boundary_faces`, :func:`cavity_volume`.
 
 >>> from solver.structure import icosphere, MembraneMaterial, SpringNetwork
 >>> net = SpringNetwork(icosphere(2, 0.005), MembraneMaterial(), thickness_m=1e-3)
@@ -29,6 +33,8 @@ from solver.structure.mesh import (
     surface_area,
 )
 from solver.structure.network import SpringNetwork
+from solver.structure.solid import MyocardiumMaterial, TetSolid, boundary_faces, cavity_volume
 
-__all__ = ["MembraneMaterial", "SpringNetwork", "TriangleMesh", "enclosed_volume", "face_geometry",
-           "grid_surface", "icosphere", "surface_area"]
+__all__ = ["MembraneMaterial", "MyocardiumMaterial", "SpringNetwork", "TetSolid", "TriangleMesh",
+           "boundary_faces", "cavity_volume", "enclosed_volume", "face_geometry", "grid_surface", "icosphere",
+           "surface_area"]

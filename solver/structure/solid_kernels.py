@@ -1,0 +1,289 @@
+"""Numba kernels of the tetrahedral myocardium (:mod:`solver.structure.solid`): forces, bound, stepping.
+
+Linear tetrahedra, one deformation gradient per element ``F = sum_a x_a (x) grad_X phi_a``; per
+element (reference volume ``V0``, unit reference fibre ``f``, ``E = (F^T F - I) / 2``)::
+
+    Q     = b_f E_ff^2 + b_t |E_T|^2 + 2 b_fs |P_T E f|^2        (Guccione et al. 1991/1995)
+    W     = C / 2 (exp(Q) - 1) + kappa / 2 (J - 1)^2             (J = det F; or per node, below)
+    S     = C exp(Q) D0 E,   D0 E = b_f E_ff f f^T + b_t E_T + b_fs (a f^T + f a^T),  a = P_T E f
+    P     = F S + p_e cof F                                      (first Piola-Kirchhoff)
+    P_act = J T_a / lam^2 (F f) (x) f,   lam = |F f|     (Cauchy sigma = T_a f_c f_c^T, f_c = F f / lam)
+    f_a   = -V0 (P + P_act) grad_X phi_a                         (nodal force; sums to zero per element)
+
+with ``P_T = I - f f^T`` and ``E_T = P_T E P_T``. Parameters ``p = (C [Pa], b_f, b_t, b_fs, kappa [Pa])``.
+Volumetric term: per element (``nodal = 0``: ``p_e = kappa (J_e - 1)``) or per node (``nodal = 1``,
+the averaged nodal pressure tetrahedron of Bonet & Burton 1998, Commun Numer Meth Eng 14:437, DOI
+10.1002/(SICI)1099-0887(199805)14:5<437::AID-CNM162>3.0.CO;2-W, which relieves the volumetric
+locking of linear tets): ``U = sum_n V0_n kappa / 2 (J_n - 1)^2`` with the nodal volume ratio
+``J_n = sum_{e ni n} V0_e J_e / 4 / V0_n``, ``p_n = kappa (J_n - 1)``, ``p_e`` = mean of its 4 ``p_n``
+(exactly ``-dU/dx``).
+
+Stability bound (:func:`stiffness_bound`): for each element an upper bound ``lam_e`` of the largest
+eigenvalue of ``M_e^-1 K_e`` (``M_e = rho V0 / 4`` per node, so ``M = sum M_e``; then
+``lam_max(M^-1 K) <= max_e lam_e``)::
+
+    lam_e = 4 / rho * [ A_e gamma_e + kappa sum_a |cof(F) g_a|^2 ]
+    A_e   = max(lam_max(S), 0) + s^2 C exp(Q) (max(b_f, b_t, b_fs) + 2 |D0 E|^2)
+            + 2 kappa |J - 1| s + T_a (|cof F| / lam + 3 J / lam^2)
+
+(``s^2 = lam_max(F^T F)``, ``gamma_e = lam_max(sum_a g_a g_a^T)``; ``2 |p_e| s`` in place of
+``2 kappa |J - 1| s`` for nodal pressures, and the dilatational bound holds for them too, by
+Cauchy-Schwarz on the nodal average): the geometric stiffness, the
+material tangent of the Fung part, the curvature of ``J`` (``|d^2 J| <= 2 s``) and the derivative
+of the active stress, each bounded in the Frobenius norm of ``dF``; the dilatational term
+``kappa (cof F : dF)^2`` exactly by Cauchy-Schwarz over the nodes.
+
+Serial loops (element forces scatter into nodes); no allocation inside the loops.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def _sym3_max_eig(a00, a11, a22, a01, a02, a12):
+    """Largest eigenvalue of a symmetric 3 x 3 matrix (trigonometric closed form)."""
+    p1 = a01 * a01 + a02 * a02 + a12 * a12
+    if p1 == 0.0:
+        return max(a00, max(a11, a22))
+    q = (a00 + a11 + a22) / 3.0
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1
+    p = math.sqrt(p2 / 6.0)
+    if p == 0.0:
+        return q
+    det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02))
+    r = det / (2.0 * p * p * p)
+    r = min(1.0, max(-1.0, r))
+    return q + 2.0 * p * math.cos(math.acos(r) / 3.0)
+
+
+@njit(cache=True, inline="always")
+def _element(x, tets, grads, e, F, cof):
+    """F (3, 3) and cof F (3, 3) of element e; returns J = det F."""
+    for i in range(3):
+        for j in range(3):
+            s = 0.0
+            for a in range(4):
+                s += x[tets[e, a], i] * grads[e, a, j]
+            F[i, j] = s
+    cof[0, 0] = F[1, 1] * F[2, 2] - F[1, 2] * F[2, 1]
+    cof[0, 1] = F[1, 2] * F[2, 0] - F[1, 0] * F[2, 2]
+    cof[0, 2] = F[1, 0] * F[2, 1] - F[1, 1] * F[2, 0]
+    cof[1, 0] = F[0, 2] * F[2, 1] - F[0, 1] * F[2, 2]
+    cof[1, 1] = F[0, 0] * F[2, 2] - F[0, 2] * F[2, 0]
+    cof[1, 2] = F[0, 1] * F[2, 0] - F[0, 0] * F[2, 1]
+    cof[2, 0] = F[0, 1] * F[1, 2] - F[0, 2] * F[1, 1]
+    cof[2, 1] = F[0, 2] * F[1, 0] - F[0, 0] * F[1, 2]
+    cof[2, 2] = F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]
+    return F[0, 0] * cof[0, 0] + F[0, 1] * cof[0, 1] + F[0, 2] * cof[0, 2]
+
+
+@njit(cache=True, inline="always")
+def _fung(F, fb, p, E, D):
+    """Green strain E and D = D0 E (3, 3) of the Fung part; returns Q."""
+    bf, bt, bfs = p[1], p[2], p[3]
+    for i in range(3):
+        for j in range(3):
+            s = 0.0
+            for k in range(3):
+                s += F[k, i] * F[k, j]
+            E[i, j] = 0.5 * (s - (1.0 if i == j else 0.0))
+    ef0 = E[0, 0] * fb[0] + E[0, 1] * fb[1] + E[0, 2] * fb[2]
+    ef1 = E[1, 0] * fb[0] + E[1, 1] * fb[1] + E[1, 2] * fb[2]
+    ef2 = E[2, 0] * fb[0] + E[2, 1] * fb[1] + E[2, 2] * fb[2]
+    eff = fb[0] * ef0 + fb[1] * ef1 + fb[2] * ef2
+    a0, a1, a2 = ef0 - eff * fb[0], ef1 - eff * fb[1], ef2 - eff * fb[2]
+    ee = 0.0
+    for i in range(3):
+        for j in range(3):
+            ee += E[i, j] * E[i, j]
+    ef2n = ef0 * ef0 + ef1 * ef1 + ef2 * ef2
+    aa = a0 * a0 + a1 * a1 + a2 * a2
+    et2 = ee - 2.0 * ef2n + eff * eff  # |P_T E P_T|^2
+    q = bf * eff * eff + bt * et2 + 2.0 * bfs * aa
+    ef = (ef0, ef1, ef2)
+    av = (a0, a1, a2)
+    for i in range(3):
+        for j in range(3):
+            ff = fb[i] * fb[j]
+            et = E[i, j] - fb[i] * ef[j] - ef[i] * fb[j] + eff * ff
+            D[i, j] = bf * eff * ff + bt * et + bfs * (av[i] * fb[j] + fb[i] * av[j])
+    return q
+
+
+@njit(cache=True)
+def _nodal_pressure(x, tets, grads, vol0, vn0, kappa, pn):
+    """Nodal pressures ``pn = kappa (J_n - 1)``, ``J_n = sum_e J_e V0_e / 4 / V0_n``; returns the
+    volumetric energy ``sum_n V0_n kappa / 2 (J_n - 1)^2``."""
+    F = np.empty((3, 3))
+    cof = np.empty((3, 3))
+    pn[:] = 0.0
+    for e in range(tets.shape[0]):
+        J = _element(x, tets, grads, e, F, cof)
+        w = 0.25 * vol0[e] * J
+        for a in range(4):
+            pn[tets[e, a]] += w
+    energy = 0.0
+    for i in range(pn.shape[0]):
+        d = pn[i] / vn0[i] - 1.0
+        energy += 0.5 * kappa * vn0[i] * d * d
+        pn[i] = kappa * d
+    return energy
+
+
+@njit(cache=True, inline="always")
+def _element_pressure(tets, e, J, kappa, nodal, pn):
+    if nodal == 0:
+        return kappa * (J - 1.0)
+    return 0.25 * (pn[tets[e, 0]] + pn[tets[e, 1]] + pn[tets[e, 2]] + pn[tets[e, 3]])
+
+
+@njit(cache=True)
+def solid_forces(x, tets, grads, vol0, fib, p, passive, Ta, nodal, vn0, pn, f, stats):
+    """Nodal forces into ``f`` (n, 3), N: the passive ``-dE/dx`` if ``passive`` (an int, != 0) plus the
+    active fibre stress of ``Ta`` (Pa per element; length 0: none). The volumetric term per element
+    (``nodal == 0``) or per node (``nodal != 0``: ``vn0`` the nodal reference volumes, ``pn`` (n,)
+    work). Returns the passive energy (J); ``stats[0]`` = the smallest J = det F over the elements."""
+    f[:] = 0.0
+    F = np.empty((3, 3))
+    cof = np.empty((3, 3))
+    E = np.empty((3, 3))
+    D = np.empty((3, 3))
+    P = np.empty((3, 3))
+    C, kappa = p[0], p[4]
+    active = Ta.shape[0] > 0
+    energy = 0.0
+    if passive != 0 and nodal != 0:
+        energy = _nodal_pressure(x, tets, grads, vol0, vn0, kappa, pn)
+    jmin = np.inf
+    for e in range(tets.shape[0]):
+        J = _element(x, tets, grads, e, F, cof)
+        jmin = min(jmin, J)
+        fb = fib[e]
+        P[:] = 0.0
+        if passive != 0:
+            q = _fung(F, fb, p, E, D)
+            eq = math.exp(q)
+            energy += vol0[e] * 0.5 * C * (eq - 1.0)
+            if nodal == 0:
+                energy += vol0[e] * 0.5 * kappa * (J - 1.0) ** 2
+            ce = C * eq
+            pv = _element_pressure(tets, e, J, kappa, nodal, pn)
+            for i in range(3):
+                for j in range(3):
+                    s = 0.0
+                    for k in range(3):
+                        s += F[i, k] * D[k, j]
+                    P[i, j] = ce * s + pv * cof[i, j]
+        if active and Ta[e] != 0.0:
+            w0 = F[0, 0] * fb[0] + F[0, 1] * fb[1] + F[0, 2] * fb[2]
+            w1 = F[1, 0] * fb[0] + F[1, 1] * fb[1] + F[1, 2] * fb[2]
+            w2 = F[2, 0] * fb[0] + F[2, 1] * fb[1] + F[2, 2] * fb[2]
+            c = J * Ta[e] / (w0 * w0 + w1 * w1 + w2 * w2)
+            for j in range(3):
+                P[0, j] += c * w0 * fb[j]
+                P[1, j] += c * w1 * fb[j]
+                P[2, j] += c * w2 * fb[j]
+        v = vol0[e]
+        for a in range(4):
+            n = tets[e, a]
+            g0, g1, g2 = grads[e, a, 0], grads[e, a, 1], grads[e, a, 2]
+            for i in range(3):
+                f[n, i] -= v * (P[i, 0] * g0 + P[i, 1] * g1 + P[i, 2] * g2)
+    stats[0] = jmin
+    return energy
+
+
+@njit(cache=True)
+def stiffness_bound(x, tets, grads, vol0, gamma, fib, p, Ta, density, nodal, vn0, pn):
+    """Upper bound of ``lam_max(M^-1 K)`` (1/s^2) at ``x`` (see the module docstring)."""
+    F = np.empty((3, 3))
+    cof = np.empty((3, 3))
+    E = np.empty((3, 3))
+    D = np.empty((3, 3))
+    S = np.empty((3, 3))
+    C, kappa = p[0], p[4]
+    dmax = max(p[1], max(p[2], p[3]))
+    active = Ta.shape[0] > 0
+    lam = 0.0
+    if nodal != 0:
+        _nodal_pressure(x, tets, grads, vol0, vn0, kappa, pn)
+    for e in range(tets.shape[0]):
+        J = _element(x, tets, grads, e, F, cof)
+        pv = _element_pressure(tets, e, J, kappa, nodal, pn)
+        fb = fib[e]
+        q = _fung(F, fb, p, E, D)
+        ce = C * math.exp(q)
+        dd = 0.0
+        for i in range(3):
+            for j in range(3):
+                S[i, j] = ce * D[i, j]
+                dd += D[i, j] * D[i, j]
+        smax = max(_sym3_max_eig(S[0, 0], S[1, 1], S[2, 2], S[0, 1], S[0, 2], S[1, 2]), 0.0)
+        # s^2 = lam_max(F^T F)
+        c00 = F[0, 0] ** 2 + F[1, 0] ** 2 + F[2, 0] ** 2
+        c11 = F[0, 1] ** 2 + F[1, 1] ** 2 + F[2, 1] ** 2
+        c22 = F[0, 2] ** 2 + F[1, 2] ** 2 + F[2, 2] ** 2
+        c01 = F[0, 0] * F[0, 1] + F[1, 0] * F[1, 1] + F[2, 0] * F[2, 1]
+        c02 = F[0, 0] * F[0, 2] + F[1, 0] * F[1, 2] + F[2, 0] * F[2, 2]
+        c12 = F[0, 1] * F[0, 2] + F[1, 1] * F[1, 2] + F[2, 1] * F[2, 2]
+        s2 = max(_sym3_max_eig(c00, c11, c22, c01, c02, c12), 0.0)
+        s1 = math.sqrt(s2)
+        A = smax + s2 * ce * (dmax + 2.0 * dd) + 2.0 * abs(pv) * s1
+        if active and Ta[e] != 0.0:
+            w0 = F[0, 0] * fb[0] + F[0, 1] * fb[1] + F[0, 2] * fb[2]
+            w1 = F[1, 0] * fb[0] + F[1, 1] * fb[1] + F[1, 2] * fb[2]
+            w2 = F[2, 0] * fb[0] + F[2, 1] * fb[1] + F[2, 2] * fb[2]
+            l2 = w0 * w0 + w1 * w1 + w2 * w2
+            cn = 0.0
+            for i in range(3):
+                for j in range(3):
+                    cn += cof[i, j] * cof[i, j]
+            A += abs(Ta[e]) * (math.sqrt(cn / l2) + 3.0 * abs(J) / l2)
+        vol = 0.0
+        for a in range(4):
+            g0, g1, g2 = grads[e, a, 0], grads[e, a, 1], grads[e, a, 2]
+            for i in range(3):
+                t = cof[i, 0] * g0 + cof[i, 1] * g1 + cof[i, 2] * g2
+                vol += t * t
+        lam = max(lam, 4.0 / density * (A * gamma[e] + kappa * vol))
+    return lam
+
+
+@njit(cache=True)
+def verlet_substeps(x, v, f, f_ext, inv_mass, damping, dt, nsub, tets, grads, vol0, fib, p, Ta, nodal,
+                    vn0, pn, stats):
+    """``nsub`` velocity-Verlet substeps of ``m x'' = F_int(x) + F_act(x) + F_ext - damping m x'``.
+
+    As :func:`solver.structure.kernels.verlet_substeps`: damping trapezoidal (never destabilising),
+    nodes with ``inv_mass == 0`` clamped, ``f`` holding ``F_int + F_act`` at ``x`` on entry and at the
+    final positions on exit, ``f_ext`` and ``Ta`` constant. Stops early when the energy is not finite
+    or an element is inverted (``J <= 0``). Returns the number of substeps done; ``stats[0]`` = min J,
+    ``stats[1]`` = the final passive energy.
+    """
+    n = x.shape[0]
+    h = 0.5 * dt
+    for s in range(nsub):
+        for i in range(n):
+            im = inv_mass[i]
+            for k in range(3):
+                vh = (v[i, k] * (1.0 - h * damping) + h * (f[i, k] + f_ext[i, k]) * im) if im > 0.0 else 0.0
+                v[i, k] = vh
+                x[i, k] += dt * vh
+        energy = solid_forces(x, tets, grads, vol0, fib, p, 1, Ta, nodal, vn0, pn, f, stats)
+        stats[1] = energy
+        for i in range(n):
+            im = inv_mass[i]
+            for k in range(3):
+                if im > 0.0:
+                    v[i, k] = (v[i, k] + h * (f[i, k] + f_ext[i, k]) * im) / (1.0 + h * damping)
+                else:
+                    v[i, k] = 0.0
+        if not (math.isfinite(energy) and stats[0] > 0.0):
+            return s + 1
+    return nsub
