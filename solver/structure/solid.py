@@ -32,11 +32,12 @@ moduli and T_a in kPa (converted to Pa), density kg/m^3, damping 1/s (mass-propo
 
 Time stepping: velocity Verlet sub-cycled inside ``advance(dt)`` at ``safety * 2 / sqrt(lambda)``,
 ``lambda`` an element-by-element upper bound of ``lam_max(M^-1 K)`` at the current positions and
-tension (:func:`solver.structure.solid_kernels.stiffness_bound`); the undamped scheme is stable for
-``dt < 2 / omega_max``, so ``safety <= 1`` is stable. On a 1 mm Kuhn slab at rest the true limit
-is 1.87x the bound's (nodal pressures; 1.53x per element), and the explicit scheme is stable at
-0.95x the true limit and diverges at 1.05x (``tests/solver/structure/test_solid.py``). Scale:
-``dt ~ h / sqrt((kappa + 4/3 mu) / rho)``, ~25 us at h = 1 mm and kappa = 1 MPa.
+tension (:func:`solver.structure.solid_kernels.solid_forces`, in the forces' pass); the undamped
+scheme is stable for ``dt < 2 / omega_max``, so ``safety <= 1`` is stable. On a 1 mm Kuhn slab at
+rest the true limit is 1.87x the bound's (nodal pressures; 1.53x per element), and the explicit
+scheme is stable at 0.95x the true limit and diverges at 1.05x
+(``tests/solver/structure/test_solid.py``). Scale: ``dt ~ h / sqrt((kappa + 4/3 mu) / rho)``, ~25 us
+at h = 1 mm and kappa = 1 MPa.
 """
 
 from __future__ import annotations
@@ -218,7 +219,9 @@ class TetSolid:
         self.v = np.zeros_like(x0)
         self.f = np.zeros_like(x0)
         self.f_ext = np.zeros_like(x0)
-        self._stats = np.zeros(2)
+        self._stats = np.zeros(3)
+        self._cofs = np.zeros((m, 3, 3))
+        self._bw = np.zeros((m, 3))
         self._no_ta = np.zeros(0)
         self._ta = np.zeros(m)
         self.time_s = 0.0
@@ -252,10 +255,14 @@ class TetSolid:
         np.multiply(ta, 1e3, out=self._ta)
         return self._ta
 
+    def _eval(self, x: np.ndarray, out: np.ndarray, passive: int, ta: np.ndarray, want_bound: int) -> float:
+        return float(SK.solid_forces(x, self.tets, self._grads, self.volume0_m3, self._gamma, self.fibres,
+                                     self._p, self.material.density_kg_per_m3, passive, ta, self._nodal,
+                                     self._vn0, self._pn, self._cofs, self._bw, want_bound, out, self._stats))
+
     def forces(self, x: np.ndarray, out: np.ndarray) -> float:
         """Passive internal forces ``-dE/dx`` (N, 3), N, into ``out``; returns the elastic energy E (J)."""
-        return float(SK.solid_forces(x, self.tets, self._grads, self.volume0_m3, self.fibres, self._p, 1,
-                                     self._no_ta, self._nodal, self._vn0, self._pn, out, self._stats))
+        return self._eval(x, out, 1, self._no_ta, 0)
 
     def energy(self, x: np.ndarray) -> float:
         return self.forces(x, np.empty_like(x))
@@ -263,9 +270,7 @@ class TetSolid:
     def active_forces(self, x: np.ndarray, Ta_kPa: float | np.ndarray, out: np.ndarray) -> np.ndarray:
         """Nodal forces (N, 3), N, of the active Cauchy stress ``T_a f_c f_c^T`` (T_a per tet or one
         value, kPa) at positions ``x``, into ``out`` (returned)."""
-        ta = self._tension_Pa(Ta_kPa)
-        SK.solid_forces(x, self.tets, self._grads, self.volume0_m3, self.fibres, self._p, 0, ta,
-                        self._nodal, self._vn0, self._pn, out, self._stats)
+        self._eval(x, out, 0, self._tension_Pa(Ta_kPa), 0)
         return out
 
     def min_jacobian(self, x: np.ndarray | None = None) -> float:
@@ -277,9 +282,11 @@ class TetSolid:
     def stable_time_step(self, safety: float = 0.8, Ta_kPa: float | np.ndarray | None = None) -> float:
         """``safety * 2 / sqrt(lambda)``, lambda an upper bound of max eig(M^-1 K) at the current x and
         tension (kPa)."""
-        lam = SK.stiffness_bound(self.x, self.tets, self._grads, self.volume0_m3, self._gamma, self.fibres,
-                                 self._p, self._tension_Pa(Ta_kPa), self.material.density_kg_per_m3,
-                                 self._nodal, self._vn0, self._pn)
+        self._eval(self.x, np.empty_like(self.x), 1, self._tension_Pa(Ta_kPa), 1)
+        return self._time_step(safety)
+
+    def _time_step(self, safety: float) -> float:
+        lam = float(self._stats[2])
         if not math.isfinite(lam):
             raise SolverDiverged(f"Myocardium stiffness is not finite at t = {self.time_s:.6g} s.",
                                  time_s=self.time_s, cause="nan")
@@ -290,7 +297,8 @@ class TetSolid:
                 max_substeps: int = 100000) -> int:
         """Advance by ``dt`` s with ``external_forces`` (N, 3, newtons) and ``Ta_kPa`` (per tet or one
         value) held constant; explicit velocity Verlet sub-cycled at ``safety`` times the stability
-        limit. Returns the substep count.
+        limit (evaluated at the start of the step, in the same pass as the forces). Returns the
+        substep count.
 
         Raises :class:`SolverDiverged` if more than ``max_substeps`` substeps are needed, or the
         positions become non-finite or a tetrahedron inverts (``det F <= 0``).
@@ -302,18 +310,19 @@ class TetSolid:
         if external_forces is not None:
             np.copyto(self.f_ext, external_forces)
         ta = self._tension_Pa(Ta_kPa)
-        dt_stable = self.stable_time_step(safety, Ta_kPa)
+        # f at the current positions with this step's tension (T_a may have changed since the last
+        # step), and the stability bound
+        self._eval(self.x, self.f, 1, ta, 1)
+        dt_stable = self._time_step(safety)
         nsub = 1 if not math.isfinite(dt_stable) else max(1, math.ceil(dt / dt_stable))
         if nsub > max_substeps:
             raise SolverDiverged(f"Myocardium needs {nsub} substeps (stable step {dt_stable:.3g} s) for a "
                                  f"step of {dt:.3g} s at t = {self.time_s:.6g} s: too stiff or too strained.",
                                  time_s=self.time_s, cause="stiffness")
-        # f at the current positions with this step's tension (T_a may have changed since the last step)
-        SK.solid_forces(self.x, self.tets, self._grads, self.volume0_m3, self.fibres, self._p, 1, ta,
-                        self._nodal, self._vn0, self._pn, self.f, self._stats)
         done = SK.verlet_substeps(self.x, self.v, self.f, self.f_ext, self._inv_mass, self.damping_per_s,
-                                  dt / nsub, nsub, self.tets, self._grads, self.volume0_m3, self.fibres,
-                                  self._p, ta, self._nodal, self._vn0, self._pn, self._stats)
+                                  dt / nsub, nsub, self.tets, self._grads, self.volume0_m3, self._gamma,
+                                  self.fibres, self._p, self.material.density_kg_per_m3, ta, self._nodal,
+                                  self._vn0, self._pn, self._cofs, self._bw, self._stats)
         self.substeps_taken += done
         self.time_s += dt * done / nsub
         self.energy_J = float(self._stats[1])

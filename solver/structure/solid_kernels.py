@@ -18,22 +18,23 @@ locking of linear tets): ``U = sum_n V0_n kappa / 2 (J_n - 1)^2`` with the nodal
 ``J_n = sum_{e ni n} V0_e J_e / 4 / V0_n``, ``p_n = kappa (J_n - 1)``, ``p_e`` = mean of its 4 ``p_n``
 (exactly ``-dU/dx``).
 
-Stability bound (:func:`stiffness_bound`): for each element an upper bound ``lam_e`` of the largest
-eigenvalue of ``M_e^-1 K_e`` (``M_e = rho V0 / 4`` per node, so ``M = sum M_e``; then
-``lam_max(M^-1 K) <= max_e lam_e``)::
+Stability bound (``solid_forces(..., want_bound=1)``, in the same pass as the forces): for each
+element an upper bound ``lam_e`` of the largest eigenvalue of ``M_e^-1 K_e`` (``M_e = rho V0 / 4``
+per node, so ``M = sum M_e``; then ``lam_max(M^-1 K) <= max_e lam_e``)::
 
     lam_e = 4 / rho * [ A_e gamma_e + kappa sum_a |cof(F) g_a|^2 ]
     A_e   = max(lam_max(S), 0) + s^2 C exp(Q) (max(b_f, b_t, b_fs) + 2 |D0 E|^2)
-            + 2 kappa |J - 1| s + T_a (|cof F| / lam + 3 J / lam^2)
+            + 2 |p_e| s + T_a (|cof F| / lam + 3 J / lam^2)
 
-(``s^2 = lam_max(F^T F)``, ``gamma_e = lam_max(sum_a g_a g_a^T)``; ``2 |p_e| s`` in place of
-``2 kappa |J - 1| s`` for nodal pressures, and the dilatational bound holds for them too, by
-Cauchy-Schwarz on the nodal average): the geometric stiffness, the
-material tangent of the Fung part, the curvature of ``J`` (``|d^2 J| <= 2 s``) and the derivative
-of the active stress, each bounded in the Frobenius norm of ``dF``; the dilatational term
-``kappa (cof F : dF)^2`` exactly by Cauchy-Schwarz over the nodes.
+(``s^2 >= lam_max(F^T F)`` and ``lam_max(S)`` bounded by Gershgorin's rows, ``gamma_e =
+lam_max(sum_a g_a g_a^T)``): the geometric stiffness, the material tangent of the Fung part, the
+curvature of ``J`` (``|d^2 J| <= 2 s``) times the pressure and the derivative of the active stress,
+each bounded in the Frobenius norm of ``dF``; the dilatational term ``kappa (cof F : dF)^2`` exactly
+by Cauchy-Schwarz over the nodes (for nodal pressures too: the nodal average only lowers it).
 
-Serial loops (element forces scatter into nodes); no allocation inside the loops.
+Serial loops (element forces scatter into nodes); no allocation inside the loops. Cost on one core
+of the shared 2-core machine (min of 5): ~0.1-0.15 us per tet and force evaluation (9.6k-tet slab
+1.1 ms, 12.3k-tet LV shell 1.8 ms); the forces + bound pass ~1.5x that.
 """
 
 from __future__ import annotations
@@ -46,20 +47,10 @@ from numba import njit
 
 @njit(cache=True, inline="always")
 def _sym3_max_eig(a00, a11, a22, a01, a02, a12):
-    """Largest eigenvalue of a symmetric 3 x 3 matrix (trigonometric closed form)."""
-    p1 = a01 * a01 + a02 * a02 + a12 * a12
-    if p1 == 0.0:
-        return max(a00, max(a11, a22))
-    q = (a00 + a11 + a22) / 3.0
-    b00, b11, b22 = a00 - q, a11 - q, a22 - q
-    p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1
-    p = math.sqrt(p2 / 6.0)
-    if p == 0.0:
-        return q
-    det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02))
-    r = det / (2.0 * p * p * p)
-    r = min(1.0, max(-1.0, r))
-    return q + 2.0 * p * math.cos(math.acos(r) / 3.0)
+    """Upper bound of the largest eigenvalue of a symmetric 3 x 3 matrix (Gershgorin rows; exact for a
+    diagonal matrix, and a quarter of the cost of the trigonometric closed form)."""
+    b01, b02, b12 = abs(a01), abs(a02), abs(a12)
+    return max(a00 + b01 + b02, max(a11 + b01 + b12, a22 + b02 + b12))
 
 
 @njit(cache=True, inline="always")
@@ -117,147 +108,127 @@ def _fung(F, fb, p, E, D):
 
 
 @njit(cache=True)
-def _nodal_pressure(x, tets, grads, vol0, vn0, kappa, pn):
-    """Nodal pressures ``pn = kappa (J_n - 1)``, ``J_n = sum_e J_e V0_e / 4 / V0_n``; returns the
-    volumetric energy ``sum_n V0_n kappa / 2 (J_n - 1)^2``."""
-    F = np.empty((3, 3))
-    cof = np.empty((3, 3))
-    pn[:] = 0.0
-    for e in range(tets.shape[0]):
-        J = _element(x, tets, grads, e, F, cof)
-        w = 0.25 * vol0[e] * J
-        for a in range(4):
-            pn[tets[e, a]] += w
-    energy = 0.0
-    for i in range(pn.shape[0]):
-        d = pn[i] / vn0[i] - 1.0
-        energy += 0.5 * kappa * vn0[i] * d * d
-        pn[i] = kappa * d
-    return energy
-
-
-@njit(cache=True, inline="always")
-def _element_pressure(tets, e, J, kappa, nodal, pn):
-    if nodal == 0:
-        return kappa * (J - 1.0)
-    return 0.25 * (pn[tets[e, 0]] + pn[tets[e, 1]] + pn[tets[e, 2]] + pn[tets[e, 3]])
-
-
-@njit(cache=True)
-def solid_forces(x, tets, grads, vol0, fib, p, passive, Ta, nodal, vn0, pn, f, stats):
+def solid_forces(x, tets, grads, vol0, gamma, fib, p, density, passive, Ta, nodal, vn0, pn, cofs, bw,
+                 want_bound, f, stats):
     """Nodal forces into ``f`` (n, 3), N: the passive ``-dE/dx`` if ``passive`` (an int, != 0) plus the
     active fibre stress of ``Ta`` (Pa per element; length 0: none). The volumetric term per element
-    (``nodal == 0``) or per node (``nodal != 0``: ``vn0`` the nodal reference volumes, ``pn`` (n,)
-    work). Returns the passive energy (J); ``stats[0]`` = the smallest J = det F over the elements."""
+    (``nodal == 0``) or per node (``nodal != 0``; ``vn0`` the nodal reference volumes). Work arrays:
+    ``pn`` (n,), ``cofs`` (m, 3, 3), ``bw`` (m, 3). Returns the passive energy (J); ``stats[0]`` = the
+    smallest J = det F over the elements and, if ``want_bound`` (and ``passive``), ``stats[2]`` = the
+    upper bound of ``lam_max(M^-1 K)`` (1/s^2) of the module docstring (``gamma`` per element,
+    ``density`` kg/m^3)."""
     f[:] = 0.0
     F = np.empty((3, 3))
-    cof = np.empty((3, 3))
     E = np.empty((3, 3))
     D = np.empty((3, 3))
     P = np.empty((3, 3))
     C, kappa = p[0], p[4]
+    dmax = max(p[1], max(p[2], p[3]))
     active = Ta.shape[0] > 0
+    bound = passive != 0 and want_bound != 0
+    do_nodal = passive != 0 and nodal != 0
     energy = 0.0
-    if passive != 0 and nodal != 0:
-        energy = _nodal_pressure(x, tets, grads, vol0, vn0, kappa, pn)
     jmin = np.inf
+    if do_nodal:
+        pn[:] = 0.0
     for e in range(tets.shape[0]):
+        cof = cofs[e]
         J = _element(x, tets, grads, e, F, cof)
         jmin = min(jmin, J)
         fb = fib[e]
+        v = vol0[e]
         P[:] = 0.0
         if passive != 0:
             q = _fung(F, fb, p, E, D)
             eq = math.exp(q)
-            energy += vol0[e] * 0.5 * C * (eq - 1.0)
-            if nodal == 0:
-                energy += vol0[e] * 0.5 * kappa * (J - 1.0) ** 2
+            energy += v * 0.5 * C * (eq - 1.0)
+            pv = 0.0
+            if do_nodal:
+                w = 0.25 * v * J
+                for a in range(4):
+                    pn[tets[e, a]] += w
+            else:
+                energy += v * 0.5 * kappa * (J - 1.0) ** 2
+                pv = kappa * (J - 1.0)
             ce = C * eq
-            pv = _element_pressure(tets, e, J, kappa, nodal, pn)
             for i in range(3):
                 for j in range(3):
                     s = 0.0
                     for k in range(3):
                         s += F[i, k] * D[k, j]
                     P[i, j] = ce * s + pv * cof[i, j]
-        if active and Ta[e] != 0.0:
-            w0 = F[0, 0] * fb[0] + F[0, 1] * fb[1] + F[0, 2] * fb[2]
-            w1 = F[1, 0] * fb[0] + F[1, 1] * fb[1] + F[1, 2] * fb[2]
-            w2 = F[2, 0] * fb[0] + F[2, 1] * fb[1] + F[2, 2] * fb[2]
-            c = J * Ta[e] / (w0 * w0 + w1 * w1 + w2 * w2)
-            for j in range(3):
-                P[0, j] += c * w0 * fb[j]
-                P[1, j] += c * w1 * fb[j]
-                P[2, j] += c * w2 * fb[j]
-        v = vol0[e]
-        for a in range(4):
-            n = tets[e, a]
-            g0, g1, g2 = grads[e, a, 0], grads[e, a, 1], grads[e, a, 2]
-            for i in range(3):
-                f[n, i] -= v * (P[i, 0] * g0 + P[i, 1] * g1 + P[i, 2] * g2)
-    stats[0] = jmin
-    return energy
-
-
-@njit(cache=True)
-def stiffness_bound(x, tets, grads, vol0, gamma, fib, p, Ta, density, nodal, vn0, pn):
-    """Upper bound of ``lam_max(M^-1 K)`` (1/s^2) at ``x`` (see the module docstring)."""
-    F = np.empty((3, 3))
-    cof = np.empty((3, 3))
-    E = np.empty((3, 3))
-    D = np.empty((3, 3))
-    S = np.empty((3, 3))
-    C, kappa = p[0], p[4]
-    dmax = max(p[1], max(p[2], p[3]))
-    active = Ta.shape[0] > 0
-    lam = 0.0
-    if nodal != 0:
-        _nodal_pressure(x, tets, grads, vol0, vn0, kappa, pn)
-    for e in range(tets.shape[0]):
-        J = _element(x, tets, grads, e, F, cof)
-        pv = _element_pressure(tets, e, J, kappa, nodal, pn)
-        fb = fib[e]
-        q = _fung(F, fb, p, E, D)
-        ce = C * math.exp(q)
-        dd = 0.0
-        for i in range(3):
-            for j in range(3):
-                S[i, j] = ce * D[i, j]
-                dd += D[i, j] * D[i, j]
-        smax = max(_sym3_max_eig(S[0, 0], S[1, 1], S[2, 2], S[0, 1], S[0, 2], S[1, 2]), 0.0)
-        # s^2 = lam_max(F^T F)
-        c00 = F[0, 0] ** 2 + F[1, 0] ** 2 + F[2, 0] ** 2
-        c11 = F[0, 1] ** 2 + F[1, 1] ** 2 + F[2, 1] ** 2
-        c22 = F[0, 2] ** 2 + F[1, 2] ** 2 + F[2, 2] ** 2
-        c01 = F[0, 0] * F[0, 1] + F[1, 0] * F[1, 1] + F[2, 0] * F[2, 1]
-        c02 = F[0, 0] * F[0, 2] + F[1, 0] * F[1, 2] + F[2, 0] * F[2, 2]
-        c12 = F[0, 1] * F[0, 2] + F[1, 1] * F[1, 2] + F[2, 1] * F[2, 2]
-        s2 = max(_sym3_max_eig(c00, c11, c22, c01, c02, c12), 0.0)
-        s1 = math.sqrt(s2)
-        A = smax + s2 * ce * (dmax + 2.0 * dd) + 2.0 * abs(pv) * s1
+            if bound:
+                dd = 0.0
+                for i in range(3):
+                    for j in range(3):
+                        dd += D[i, j] * D[i, j]
+                smax = max(ce * _sym3_max_eig(D[0, 0], D[1, 1], D[2, 2], D[0, 1], D[0, 2], D[1, 2]), 0.0)
+                c00 = F[0, 0] ** 2 + F[1, 0] ** 2 + F[2, 0] ** 2
+                c11 = F[0, 1] ** 2 + F[1, 1] ** 2 + F[2, 1] ** 2
+                c22 = F[0, 2] ** 2 + F[1, 2] ** 2 + F[2, 2] ** 2
+                c01 = F[0, 0] * F[0, 1] + F[1, 0] * F[1, 1] + F[2, 0] * F[2, 1]
+                c02 = F[0, 0] * F[0, 2] + F[1, 0] * F[1, 2] + F[2, 0] * F[2, 2]
+                c12 = F[0, 1] * F[0, 2] + F[1, 1] * F[1, 2] + F[2, 1] * F[2, 2]
+                s2 = max(_sym3_max_eig(c00, c11, c22, c01, c02, c12), 0.0)
+                bw[e, 1] = math.sqrt(s2)
+                bw[e, 0] = smax + s2 * ce * (dmax + 2.0 * dd) + 2.0 * abs(pv) * bw[e, 1]  # pv = 0: nodal
+                vt = 0.0
+                for a in range(4):
+                    g0, g1, g2 = grads[e, a, 0], grads[e, a, 1], grads[e, a, 2]
+                    for i in range(3):
+                        t = cof[i, 0] * g0 + cof[i, 1] * g1 + cof[i, 2] * g2
+                        vt += t * t
+                bw[e, 2] = vt
         if active and Ta[e] != 0.0:
             w0 = F[0, 0] * fb[0] + F[0, 1] * fb[1] + F[0, 2] * fb[2]
             w1 = F[1, 0] * fb[0] + F[1, 1] * fb[1] + F[1, 2] * fb[2]
             w2 = F[2, 0] * fb[0] + F[2, 1] * fb[1] + F[2, 2] * fb[2]
             l2 = w0 * w0 + w1 * w1 + w2 * w2
-            cn = 0.0
-            for i in range(3):
-                for j in range(3):
-                    cn += cof[i, j] * cof[i, j]
-            A += abs(Ta[e]) * (math.sqrt(cn / l2) + 3.0 * abs(J) / l2)
-        vol = 0.0
+            c = J * Ta[e] / l2
+            for j in range(3):
+                P[0, j] += c * w0 * fb[j]
+                P[1, j] += c * w1 * fb[j]
+                P[2, j] += c * w2 * fb[j]
+            if bound:
+                cn = 0.0
+                for i in range(3):
+                    for j in range(3):
+                        cn += cof[i, j] * cof[i, j]
+                bw[e, 0] += abs(Ta[e]) * (math.sqrt(cn / l2) + 3.0 * abs(J) / l2)
         for a in range(4):
+            n = tets[e, a]
             g0, g1, g2 = grads[e, a, 0], grads[e, a, 1], grads[e, a, 2]
             for i in range(3):
-                t = cof[i, 0] * g0 + cof[i, 1] * g1 + cof[i, 2] * g2
-                vol += t * t
-        lam = max(lam, 4.0 / density * (A * gamma[e] + kappa * vol))
-    return lam
+                f[n, i] -= v * (P[i, 0] * g0 + P[i, 1] * g1 + P[i, 2] * g2)
+    if do_nodal:
+        for i in range(pn.shape[0]):
+            d = pn[i] / vn0[i] - 1.0
+            energy += 0.5 * kappa * vn0[i] * d * d
+            pn[i] = kappa * d
+    lam = 0.0
+    if do_nodal or bound:
+        for e in range(tets.shape[0]):
+            pv = 0.0
+            if do_nodal:
+                pv = 0.25 * (pn[tets[e, 0]] + pn[tets[e, 1]] + pn[tets[e, 2]] + pn[tets[e, 3]])
+                cof = cofs[e]
+                vp = vol0[e] * pv
+                for a in range(4):
+                    n = tets[e, a]
+                    g0, g1, g2 = grads[e, a, 0], grads[e, a, 1], grads[e, a, 2]
+                    for i in range(3):
+                        f[n, i] -= vp * (cof[i, 0] * g0 + cof[i, 1] * g1 + cof[i, 2] * g2)
+            if bound:
+                lam = max(lam, 4.0 / density * ((bw[e, 0] + 2.0 * abs(pv) * bw[e, 1]) * gamma[e]
+                                                + kappa * bw[e, 2]))
+    stats[0] = jmin
+    stats[2] = lam
+    return energy
 
 
 @njit(cache=True)
-def verlet_substeps(x, v, f, f_ext, inv_mass, damping, dt, nsub, tets, grads, vol0, fib, p, Ta, nodal,
-                    vn0, pn, stats):
+def verlet_substeps(x, v, f, f_ext, inv_mass, damping, dt, nsub, tets, grads, vol0, gamma, fib, p, density,
+                    Ta, nodal, vn0, pn, cofs, bw, stats):
     """``nsub`` velocity-Verlet substeps of ``m x'' = F_int(x) + F_act(x) + F_ext - damping m x'``.
 
     As :func:`solver.structure.kernels.verlet_substeps`: damping trapezoidal (never destabilising),
@@ -275,7 +246,8 @@ def verlet_substeps(x, v, f, f_ext, inv_mass, damping, dt, nsub, tets, grads, vo
                 vh = (v[i, k] * (1.0 - h * damping) + h * (f[i, k] + f_ext[i, k]) * im) if im > 0.0 else 0.0
                 v[i, k] = vh
                 x[i, k] += dt * vh
-        energy = solid_forces(x, tets, grads, vol0, fib, p, 1, Ta, nodal, vn0, pn, f, stats)
+        energy = solid_forces(x, tets, grads, vol0, gamma, fib, p, density, 1, Ta, nodal, vn0, pn, cofs,
+                              bw, 0, f, stats)
         stats[1] = energy
         for i in range(n):
             im = inv_mass[i]
