@@ -249,7 +249,10 @@ class TetSolid:
     def _tension_Pa(self, Ta_kPa: float | np.ndarray | None) -> np.ndarray:
         if Ta_kPa is None:
             return self._no_ta
-        ta = np.broadcast_to(np.asarray(Ta_kPa, dtype=np.float64), (self.n_tets,))
+        ta_in = np.asarray(Ta_kPa, dtype=np.float64)
+        if ta_in.shape not in ((), (1,), (self.n_tets,)):
+            raise InputError(f"Ta_kPa must be one value or one per tet ({self.n_tets}).", field="Ta_kPa")
+        ta = np.broadcast_to(ta_in, (self.n_tets,))
         if not np.isfinite(ta).all():
             raise InputError("Ta_kPa must be finite.", field="Ta_kPa")
         np.multiply(ta, 1e3, out=self._ta)
@@ -308,7 +311,10 @@ class TetSolid:
         if not (math.isfinite(safety) and safety > 0.0):
             raise InputError("safety must be positive.", field="safety")
         if external_forces is not None:
-            np.copyto(self.f_ext, external_forces)
+            fe = np.asarray(external_forces, dtype=np.float64)
+            if fe.shape != self.f_ext.shape or not np.isfinite(fe).all():
+                raise InputError("external_forces must be finite, (N, 3) newtons.", field="external_forces")
+            np.copyto(self.f_ext, fe)
         ta = self._tension_Pa(Ta_kPa)
         # f at the current positions with this step's tension (T_a may have changed since the last
         # step), and the stability bound

@@ -58,11 +58,12 @@ def fd_gradient(s: TetSolid, x: np.ndarray, step: float) -> np.ndarray:
     return g
 
 
-def test_forces_are_minus_energy_gradient():
+@pytest.mark.parametrize("volumetric", ["nodal", "element"])
+def test_forces_are_minus_energy_gradient(volumetric):
     rng = np.random.default_rng(3)
     mesh = slab_tets((2.0, 1.0, 1.0), 0.5)
     fib = rng.standard_normal((mesh.cells.shape[0], 3))  # one oblique fibre per tet
-    s = TetSolid(mesh.points * 1e-3, mesh.cells, fib)
+    s = TetSolid(mesh.points * 1e-3, mesh.cells, fib, volumetric=volumetric)
     h = 0.5e-3
     # stretch + shear + random node noise: Green strains of 10-30 %, far from the linear range
     A = np.array([[1.15, 0.1, 0.0], [0.0, 0.95, 0.05], [0.05, 0.0, 0.9]])
@@ -72,7 +73,7 @@ def test_forces_are_minus_energy_gradient():
     assert e > 0.0
     g = fd_gradient(s, x, 1e-6 * h)
     rel = np.linalg.norm(f + g) / np.linalg.norm(g)
-    assert rel < 1e-6, f"forces differ from -dE/dx by {rel:.2e}"  # measured 3.9e-10
+    assert rel < 1e-6, f"forces differ from -dE/dx by {rel:.2e}"  # measured 3.4e-10 (nodal), 3.0e-10
 
 
 def test_rest_state_and_rigid_rotation():
@@ -315,6 +316,7 @@ def test_lv_shell_ejects_under_uniform_tension():
         # nearly incompressible wall: measured -0.71 % (nodal), -0.70 % (element)
         assert s.volume() == pytest.approx(wall0, rel=0.015)
         assert s.min_jacobian() > 0.3  # measured 0.56 (nodal)
+        assert np.array_equal(s.x[base], s.nodes0_m[base]) and not s.v[base].any()  # clamped
     assert ef["nodal"] > 0.35  # measured 0.479 ejected: the sign and size of a contraction
     # per-element penalties lock: measured 0.313, two thirds of the nodal-pressure ejection
     assert 0.1 < ef["element"] < 0.8 * ef["nodal"]
@@ -346,3 +348,9 @@ def test_input_errors():
         s.advance(-1.0)
     with pytest.raises(SolverDiverged):
         s.advance(1.0, max_substeps=10)
+    with pytest.raises(InputError):
+        s.advance(1e-6, Ta_kPa=np.ones(s.n_tets + 1))
+    with pytest.raises(InputError):
+        s.advance(1e-6, external_forces=np.zeros((s.n_nodes, 2)))
+    with pytest.raises(InputError):
+        TetSolid.from_mesh(mesh, volumetric="mixed")
