@@ -22,9 +22,11 @@ the same run (best of ``--repeats``):
   Cholesky MLS weights, interpolation and spreading reading all 81 indices) swapped in;
 - MLS: the stencils of one field for all markers, closed-form kernel against the former one;
 - loads: face loads and WSS on both sides (once per step; the FSI loop needs them every step);
-- structure: ``SpringNetwork.advance(dt, node loads)`` over one fluid step with the face loads, a
-  third to each node: explicit Verlet sub-cycled at its stability limit, and the implicit (backward
-  Euler) integrator in one step. The implicit step's cost changes from step to step (its CG count
+- structure: ``SpringNetwork.advance(dt, node loads)`` of all bodies over one fluid step with the
+  face loads, a third to each node, as the coupling runs it
+  (:func:`solver.coupling.fsi.advance_networks`: the bodies in parallel threads with > 1 thread):
+  explicit Verlet sub-cycled at its stability limit, and the implicit (backward Euler) integrator in
+  one step. The implicit step's cost changes from step to step (its CG count
   grows from about 25 to the cap of 500 per body over the first steps from the random velocities):
   the mean over ``--structure-steps`` (default ``--repeats``) consecutive steps after the first is what
   the target row uses, the best of them (what earlier versions reported) is printed beside it. Both
@@ -50,6 +52,7 @@ import time
 import numba
 import numpy as np
 
+from solver.coupling.fsi import advance_networks
 from solver.fluid import FluidParameters, FluidSolver, Substep, TimeStepping
 from solver.fluid import kernels as FK
 from solver.grid import Box, Periodic
@@ -339,10 +342,9 @@ def main() -> None:
         def struct_step(integ, loads=loads, nets=nets, cgs=cgs, times=times) -> None:
             cgs[integ].append([])
             t0 = time.perf_counter()
-            for net, nl in zip(nets[integ], loads, strict=True):
-                net.advance(dt, nl)
-                cgs[integ][-1].append(net.last_linear_iterations)
+            advance_networks(nets[integ], dt, loads)  # what the coupling does (bodies in parallel threads)
             times[integ].append(time.perf_counter() - t0)
+            cgs[integ][-1].extend(net.last_linear_iterations for net in nets[integ])
 
         for _ in range(steps):  # the two preconditioners step by step in turn (the load drifts)
             for integ in implicit_groups:

@@ -43,6 +43,7 @@ stiffness k (measured in ``docs/validation-fsi.md``).
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor, wait
 from dataclasses import dataclass
 
 import numba
@@ -118,6 +119,38 @@ class _NodeState:
                    {f: np.zeros((n, 27)) for f in "uvw"}, np.zeros((1, 27, 3)), net.x.copy(), net.x.copy(),
                    z3(), z3(), z3(), np.zeros(n), np.full(n, coef), np.flatnonzero(net.clamped), v_ref,
                    closed)
+
+
+_POOL: tuple[int, ThreadPoolExecutor] | None = None  # (workers, pool) of advance_networks
+
+
+def _pool(workers: int) -> ThreadPoolExecutor:
+    global _POOL
+    if _POOL is None or _POOL[0] != workers:
+        if _POOL is not None:
+            _POOL[1].shutdown(wait=True)
+        _POOL = (workers, ThreadPoolExecutor(max_workers=workers, thread_name_prefix="structure"))
+    return _POOL[1]
+
+
+def advance_networks(networks: list[SpringNetwork], dt: float, loads: list[np.ndarray]) -> list[int]:
+    """``net.advance(dt, load)`` for every network; returns their substep counts.
+
+    With more than one network and numba's thread count T > 1, the networks advance concurrently in
+    a pool of min(T, count) Python threads, the largest first (the implicit step's Numba kernel
+    releases the GIL; the bodies are independent, so the results are the same bit for bit as one
+    after another). All of them advance before an error of one (the first network's, in the list's
+    order) is raised; one after another, the networks after a failing one would not advance."""
+    threads = numba.get_num_threads()
+    if threads <= 1 or len(networks) <= 1:
+        return [net.advance(dt, nl) for net, nl in zip(networks, loads, strict=True)]
+    if len(loads) != len(networks):
+        raise InputError("Give one load array per network.", field="loads")
+    pool = _pool(min(threads, len(networks)))
+    order = sorted(range(len(networks)), key=lambda k: -networks[k].mesh.n_nodes)
+    futures = {k: pool.submit(networks[k].advance, dt, loads[k]) for k in order}
+    wait(futures.values())
+    return [futures[k].result() for k in range(len(networks))]
 
 
 class ImmersedMembranes:
@@ -342,7 +375,8 @@ class FSICoupler:
                 wss = max(wss, float(ev.wss_Pa.max()))
             if self.scheme == "explicit":
                 IK.faces_to_nodes(ev.force_N, net.mesh.faces, nl)
-                subs += net.advance(dt, nl)
+        if self.scheme == "explicit":  # (the loads read the IB's markers, not the networks: same loads)
+            subs = sum(advance_networks(self.networks, dt, self._node_loads))
         self.step_count += 1
         vmax = max(float(np.abs(n.v).max()) for n in self.networks)
         if not math.isfinite(vmax):

@@ -34,6 +34,7 @@ Two schemes (:meth:`ImmersedBoundary.attach`):
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from solver.errors import InputError, SolverDiverged
@@ -54,7 +55,11 @@ def field_offset(name: str) -> np.ndarray:
 
 
 class MarkerSet:
-    """Markers of several bodies concatenated, with preallocated MLS stencils per field."""
+    """Markers of several bodies concatenated, with preallocated MLS stencils per field.
+
+    The stencils' rows are in the order ``order`` (row r is marker ``order[r]``): slabs of x
+    (:func:`solver.ib.kernels.slab_order`) for the parallel spreading with ``parallel_spread``
+    (the default), else the markers' order."""
 
     def __init__(self, box: Box, bodies: list[Body], fields: tuple[str, ...] = ("u", "v", "w"),
                  retraction_m: float = 0.0):
@@ -98,20 +103,33 @@ class MarkerSet:
         self._n_inner = {f: 0 for f in fields}
         self._points_stale = True
         self._mask: np.ndarray | None = None
+        #: True: the stencils' rows are in slab order (:func:`solver.ib.kernels.slab_order`) and the
+        #: forcing spreads in parallel, deterministically; False: rows in marker order, one slab (the
+        #: serial order of ``spread``). Takes effect at the next stencil update.
+        self.parallel_spread = True
+        #: row r of the stencils (``phi``, ``stencil``, ``idx``, ``dphi``) is marker ``order[r]``
+        self.order = np.arange(m, dtype=np.int64)
+        #: slab s of the rows: ``slab_start[s]..slab_start[s + 1]``, ``nslab`` slabs
+        self.slab_start = np.zeros(max(box.cells[0] // 3, 1) + 1, dtype=np.int64)
+        self.slab_start[1] = m
+        self.nslab = 1
+        self._X_rows = np.full((m, 3), np.nan)  # the positions of the rows' stencils
 
     @property
     def idx(self) -> dict[str, np.ndarray]:
-        """Stencil indices (M, 27, 3) per field (point q = 9 a + 3 b + c, as ``mls_weights`` fills)."""
+        """Stencil indices (M, 27, 3) per field (point q = 9 a + 3 b + c, as ``mls_weights`` fills);
+        row r is marker ``order[r]``, as for ``phi`` and ``stencil``."""
         if self._idx_stale:
             for f in self.fields:  # the same weights again, from the positions they were made for
-                K.mls_weights(self._X_last, self._origin, self._h, self._n, self._off[f], self._per,
+                K.mls_weights(self._X_rows, self._origin, self._h, self._n, self._off[f], self._per,
                               self._idx[f], self.phi[f], self.dphi[f], False)
             self._idx_stale = False
         return self._idx
 
     @property
     def stencil(self) -> dict[str, np.ndarray]:
-        """Compact stencil indices (M, 9) int32 per field: x0 x1 x2 y0 y1 y2 z0 z1 z2."""
+        """Compact stencil indices (M, 9) int32 per field: x0 x1 x2 y0 y1 y2 z0 z1 z2 (row r is
+        marker ``order[r]``)."""
         if self._stencil_stale:
             for f in self.fields:
                 K.compact_stencil(self._idx[f], self._stencil[f])
@@ -157,17 +175,25 @@ class MarkerSet:
                 return
         if self.moving or not self._have_stencils:
             np.copyto(self._X_last, self.X)
-            st, phi = self._stencil, self.phi
+            if self.parallel_spread:  # the rows in slab order (the markers' order inside a slab)
+                self.nslab = K.slab_order(self.X, self._origin[0], self._h[0], int(self._n[0]),
+                                          int(self._per[0]), self.order, self.slab_start)
+            else:
+                self.order[:] = np.arange(self.n)
+                self.slab_start[1] = self.n
+                self.nslab = 1
+            np.take(self.X, self.order, axis=0, out=self._X_rows)
+            X, st, phi = self._X_rows, self._stencil, self.phi
             if self.compact and self.fields == ("u", "v", "w"):  # the three components in one pass
-                K.mls_stencil9_uvw(self.X, self._origin, self._h, self._n, self._per, st["u"], phi["u"],
+                K.mls_stencil9_uvw(X, self._origin, self._h, self._n, self._per, st["u"], phi["u"],
                                    st["v"], phi["v"], st["w"], phi["w"])
             else:
                 for f in self.fields:
                     if self.compact:
-                        K.mls_stencil9(self.X, self._origin, self._h, self._n, self._off[f], self._per,
+                        K.mls_stencil9(X, self._origin, self._h, self._n, self._off[f], self._per,
                                        st[f], phi[f])
                     else:
-                        K.mls_weights(self.X, self._origin, self._h, self._n, self._off[f], self._per,
+                        K.mls_weights(X, self._origin, self._h, self._n, self._off[f], self._per,
                                       self._idx[f], phi[f], self.dphi[f], False)
             self._idx_stale, self._stencil_stale = self.compact, not self.compact
             self._points_stale = True
@@ -210,6 +236,10 @@ class ImmersedBoundary:
         self.marker_force = np.zeros((m, 3))  # force on the fluid of the last substep, acceleration (m/s^2)
         self.correction = np.zeros((m, 3))  # two-stage: the after-viscous correction of the last substep
         self._total = np.zeros((m, 3))  # two-stage: accumulated total marker force G_l
+        # per stencil row (marker ``markers.order[r]``): the coefficients, the scalars of the sweeps
+        # above (``_coef``, ``_target``, ``_iu``, ``_if``, ``_F``), the target velocity, the force
+        self._U_rows = np.zeros((m, 3))
+        self._force_rows = np.zeros((m, 3))
         self.scheme = "predictor"
         #: offer the fluid the sparse path (``apply_sparse``) when the IB forcings are alone in a group
         self.sparse = True
@@ -219,7 +249,8 @@ class ImmersedBoundary:
     @property
     def _fused(self) -> bool:
         """Fused kernels on the compact stencils (False: the former interpolate / direct_forcing /
-        spread sequence on ``idx``, the same sums; kept for the benchmark and the equality test)."""
+        spread sequence on ``idx``, the same sums as the fused ones with ``markers.parallel_spread =
+        False``; kept for the benchmark and the equality test)."""
         return self.markers.compact
 
     @_fused.setter
@@ -252,8 +283,9 @@ class ImmersedBoundary:
         self.force_history.append((time_s, self.force_on_fluid()))
 
     def _marker_coef(self, stage: Substep) -> None:
-        # marker volume / cell volume = A h / h^3
-        np.multiply(self.markers.area, self._hcell / stage.box.cell_volume, out=self._coef)
+        # marker volume / cell volume = A h / h^3, per stencil row
+        np.take(self.markers.area, self.markers.order, out=self._coef)
+        self._coef *= self._hcell / stage.box.cell_volume
 
     def spread_total(self, stage: Substep) -> None:
         """Two-stage, predictor group: ``f += S[G]`` with the markers at the end of the substep."""
@@ -261,9 +293,10 @@ class ImmersedBoundary:
         mk.update(stage.time_s + stage.dt_substep_s)
         self._marker_coef(stage)
         for c, (name, f) in enumerate(zip("uvw", (stage.fx, stage.fy, stage.fz), strict=True)):
-            np.copyto(self._F, self._total[:, c])
+            np.take(self._total[:, c], mk.order, out=self._F)
             if self._fused:
-                K.spread9(self._F, self._coef, mk.stencil[name], mk.phi[name], f, self._total, -1)
+                K.spread9(self._F, self._coef, mk.stencil[name], mk.phi[name], f, self._total, -1,
+                          mk.slab_start, mk.nslab, numba.get_num_threads())
             else:
                 K.spread(self._F, self._coef, mk.idx[name], mk.phi[name], f)
 
@@ -283,28 +316,34 @@ class ImmersedBoundary:
         mk = self.markers
         mk.update(t_end)
         self._marker_coef(stage)
-        self.marker_force.fill(0.0)
+        mf = self._force_rows
+        mf.fill(0.0)
+        target = self._U_rows
+        np.take(mk.U, mk.order, axis=0, out=target)
         adt = stage.dt_substep_s
         vel, frc = (stage.u, stage.v, stage.w), (stage.fx, stage.fy, stage.fz)
         for c, (name, u, f) in enumerate(zip("uvw", vel, frc, strict=True)):
             if self._fused:
                 # sweep 1: I[u*] and I[f] in one gather; each sweep spreads and accumulates F
                 st, phi = mk.stencil[name], mk.phi[name]
+                # the spreading's slabs (parallel, the same result for any thread count)
+                start, nslab, threads = mk.slab_start, mk.nslab, numba.get_num_threads()
                 # f not read where it is known to be zero (the first forcing of a group)
-                K.first_sweep9(u, f, st, phi, mk.U, c, adt, self._iu, self._F, not stage.forces_zero)
-                K.spread9(self._F, self._coef, st, phi, f, self.marker_force, c)
+                K.first_sweep9(u, f, st, phi, target, c, adt, self._iu, self._F, not stage.forces_zero)
+                K.spread9(self._F, self._coef, st, phi, f, mf, c, start, nslab, threads)
                 for _ in range(self.iterations - 1):
-                    K.next_sweep9(f, st, phi, mk.U, c, self._iu, adt, self._F)
-                    K.spread9(self._F, self._coef, st, phi, f, self.marker_force, c)
+                    K.next_sweep9(f, st, phi, target, c, self._iu, adt, self._F)
+                    K.spread9(self._F, self._coef, st, phi, f, mf, c, start, nslab, threads)
                 continue
             idx, phi = mk.idx[name], mk.phi[name]
-            np.copyto(self._target, mk.U[:, c])
+            np.copyto(self._target, target[:, c])
             K.interpolate(u, idx, phi, self._iu)
             for _ in range(self.iterations):
                 K.interpolate(f, idx, phi, self._if)
                 K.direct_forcing(self._target, self._iu, self._if, adt, self._F)
                 K.spread(self._F, self._coef, idx, phi, f)
-                self.marker_force[:, c] += self._F
+                mf[:, c] += self._F
+        self.marker_force[mk.order] = mf  # the rows back to the markers
         if self.scheme == "two_stage" and stage.when == "after_viscous":
             np.copyto(self.correction, self.marker_force)
             self._total += self.correction
@@ -323,8 +362,8 @@ class ImmersedBoundary:
         mk = self.markers
         worst = 0.0
         for c, (name, fld) in enumerate(zip("uvw", (u, v, w), strict=True)):
-            K.interpolate9(fld, mk.stencil[name], mk.phi[name], self._iu)
-            worst = max(worst, float(np.abs(self._iu - mk.U[:, c]).max()))
+            K.interpolate9(fld, mk.stencil[name], mk.phi[name], self._iu)  # (per row: marker order[r])
+            worst = max(worst, float(np.abs(self._iu - mk.U[mk.order, c]).max()))
         return worst
 
 

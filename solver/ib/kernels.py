@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit, prange
 
 
@@ -317,24 +318,90 @@ def next_sweep9(f, st, phi, target, c, interp_u, adt, out):
 
 
 @njit(cache=True)
-def spread9(values, coef, st, phi, field, total, c):
-    """:func:`spread` with a compact stencil (serial), and ``total[m, c] += values[m]`` when
-    ``c >= 0`` (the marker force accumulated over the sweeps)."""
-    for m in range(st.shape[0]):
-        v = values[m]
-        s = coef[m] * v
-        k0, k1, k2 = st[m, 6], st[m, 7], st[m, 8]
-        q = 0
-        for a in range(3):
-            ii = st[m, a]
-            for b in range(3):
-                jj = st[m, 3 + b]
-                field[ii, jj, k0] += phi[m, q] * s
-                field[ii, jj, k1] += phi[m, q + 1] * s
-                field[ii, jj, k2] += phi[m, q + 2] * s
-                q += 3
-        if c >= 0:
-            total[m, c] += v
+def slab_order(X, origin, h, n, periodic, order, start):
+    """Markers into slabs of x for a deterministic parallel :func:`spread9`: marker m with the x
+    stencil centre c (cells 1..n, wrapped or clamped) of a cell-centred field (x offset 1/2, as
+    :func:`_axis` computes it) goes to slab ``(c - 1) S // n`` of S = max(n // 3, 1) (one fewer if
+    the axis is periodic and S is odd and > 1) slabs of >= 3 cells. ``order`` (M,) receives the
+    markers slab by slab, ascending inside a slab (the order of the stencils' rows), ``start``
+    (>= S + 1) the slab bounds in ``order``; returns S.
+
+    Slabs s and s + 2 never share a grid point, for every field: a stencil spans the x indices
+    c' - 1..c' + 1 of its own centre c', which is c (x offset 1/2) or c - 1 (offset 0: the same
+    floor of a position half a cell lower), so slab s reaches at most one index past its last c and
+    slab s + 2 at most two before its first, and the slab between them is >= 3 cells wide. With a
+    periodic axis the slabs form a ring, hence an even S (the last slab and slab 0 then differ in
+    colour). S depends only on n and the axis, not on the thread count."""
+    ns = max(n // 3, 1)
+    if periodic != 0 and ns > 1 and ns % 2 == 1:
+        ns -= 1
+    cursor = np.zeros(ns + 1, dtype=np.int64)  # (once per stencil update)
+    key = np.empty(X.shape[0], dtype=np.int64)
+    for m in range(X.shape[0]):
+        tx = (X[m, 0] - origin) / h
+        c = _axis(tx + 0.5, n, periodic)[1]  # the centre as the stencils of offset 1/2 have it
+        key[m] = min(max(c - 1, 0), n - 1) * ns // n
+        cursor[key[m] + 1] += 1
+    for s in range(ns):
+        cursor[s + 1] += cursor[s]
+    for s in range(ns + 1):
+        start[s] = cursor[s]
+    for m in range(X.shape[0]):
+        order[cursor[key[m]]] = m
+        cursor[key[m]] += 1
+    return ns
+
+
+@njit(cache=True, parallel=True)
+def spread9(values, coef, st, phi, field, total, c, start, nslab, nthreads):
+    """:func:`spread` with a compact stencil, and ``total[m, c] += values[m]`` when ``c >= 0`` (the
+    marker force accumulated over the sweeps), in parallel over the slabs of :func:`slab_order`
+    (the rows of ``st``, ``phi``, ``values``, ... in its ``order``; slab s the rows
+    ``start[s]..start[s + 1]``): the even slabs first, then the odd ones, rows ascending inside a
+    slab. Slabs of one colour write disjoint grid points, so each point receives its contributions
+    in an order fixed by the partition: the same result for any thread count (the slabs of a colour
+    are split into ``nthreads`` contiguous runs of about equal row counts: give numba's thread
+    count). One slab (``nslab = 1``, ``start = (0, M)``): the serial order of :func:`spread`, bit
+    for bit."""
+    ncol = 1 if nslab <= 1 else 2
+    for colour in range(ncol):
+        nc = (nslab - colour + 1) // 2  # slabs colour, colour + 2, ...
+        ntask = max(min(nthreads, nc), 1)
+        tot = 0
+        for j in range(nc):
+            s = colour + 2 * j
+            tot += start[s + 1] - start[s]
+        bounds = np.empty(ntask + 1, dtype=np.int64)  # (ntask + 1 entries: not in the marker loop)
+        bounds[0] = 0
+        t = 1
+        cum = 0
+        for j in range(nc):
+            s = colour + 2 * j
+            cum += start[s + 1] - start[s]
+            while t < ntask and cum * ntask >= t * tot:
+                bounds[t] = j + 1
+                t += 1
+        while t <= ntask:
+            bounds[t] = nc
+            t += 1
+        for task in prange(ntask):
+            for j in range(bounds[task], bounds[task + 1]):
+                s = colour + 2 * j
+                for m in range(start[s], start[s + 1]):
+                    v = values[m]
+                    sv = coef[m] * v
+                    k0, k1, k2 = st[m, 6], st[m, 7], st[m, 8]
+                    q = 0
+                    for a in range(3):
+                        ii = st[m, a]
+                        for b in range(3):
+                            jj = st[m, 3 + b]
+                            field[ii, jj, k0] += phi[m, q] * sv
+                            field[ii, jj, k1] += phi[m, q + 1] * sv
+                            field[ii, jj, k2] += phi[m, q + 2] * sv
+                            q += 3
+                    if c >= 0:
+                        total[m, c] += v
 
 
 @njit(cache=True)

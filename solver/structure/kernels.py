@@ -488,7 +488,7 @@ def _pcg(b, bj, sol, mcoef, kcoef, mass, inv_mass, pinv, lu, r, z, p, q, tol, ma
     return it
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # (releases the GIL: bodies advance in parallel threads)
 def implicit_step(x, v, acc1, f, f_ext, mass, inv_mass, damping, dt, b0, b1, g0, g1, newton_iterations,
                   newton_tol, cg_tol, cg_max, edges, l0, c, a, hinges, cos0, sin0, kb, faces, kv, v0, work,
                   blk, pinv, ek, ed, hg, hk, gv, stats, lu):

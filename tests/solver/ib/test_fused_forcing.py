@@ -1,11 +1,15 @@
 """The fused direct-forcing kernels (compact 9-index stencils, I[u*] and I[f] in one gather, the
 marker force accumulated inside the spreading) against the former interpolate / direct_forcing /
 spread sequence on the full (M, 27, 3) indices: the same sums in the same order, so the same forces
-bit for bit, on a periodic and on a walled box, moving markers, predictor and two-stage, 1-3 sweeps.
+bit for bit, on a periodic and on a walled box, moving markers, predictor and two-stage, 1-3 sweeps
+(both with the markers' serial spreading order, ``markers.parallel_spread = False``). The parallel
+spreading over slabs of x (the forcing's default) against it: the same to round-off, and the same
+bit for bit for 1 and 2 threads.
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pytest
 
@@ -23,9 +27,11 @@ def _box(kind: str) -> Box:
     return Box((16, 20, 18), (1.0, 1.2, 1.1))  # resting walls
 
 
-def _run(box: Box, fused: bool, scheme: str, iterations: int):
+def _run(box: Box, fused: bool, scheme: str, iterations: int, parallel: bool = False):
     """Three substeps of forcing on random fields with a driving force already in f; returns the
-    force fields and marker forces of every substep."""
+    force fields and marker forces of every substep. ``parallel``: the stencils' rows in slab order
+    and the parallel spreading (the default of the forcing); False: marker order, serial spreading
+    (the order of the former kernels)."""
     # the second body crosses the periodic boundary, or comes within a cell of the wall (clamped stencils)
     near = (0.95, 0.1, 0.5) if box.is_periodic(0) else (0.8, 0.25, 0.5)
     bodies = [RigidBody(icosphere(3, 0.28, (0.5, 0.6, 0.55)), velocity=(0.3, -0.1, 0.2),
@@ -33,6 +39,7 @@ def _run(box: Box, fused: bool, scheme: str, iterations: int):
               RigidBody(icosphere(2, 0.15, near), velocity=(0.0, 0.2, 0.0))]
     ib = ImmersedBoundary(box, bodies, iterations=iterations, density_kg_per_m3=1000.0)
     ib._fused = fused
+    ib.markers.parallel_spread = parallel
     ib.scheme = scheme
     rng = np.random.default_rng(7)
     shape = box.padded_shape
@@ -78,6 +85,38 @@ def test_fused_forcing_equals_the_former_kernels_bit_for_bit(kind, scheme, itera
         vol = ib.markers.area * ib._hcell
         # the first substep's marker force (the markers moved since, but the areas are the same: rigid)
         assert np.allclose(grid, (new[0][1] * vol[:, None]).sum(axis=0), rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["periodic", "walls", "tiny"])
+@pytest.mark.parametrize("scheme,iterations", [("predictor", 2), ("two_stage", 3)])
+def test_parallel_spreading_equals_the_serial_one_to_round_off_for_any_thread_count(kind, scheme,
+                                                                                     iterations):
+    """The slabs' order of the sums differs from the markers' order: forces equal to round-off
+    (measured on these boxes: up to 4.0e-16 of the largest value, fields and marker forces; 1e-14
+    asserted), and the same bit for bit with 1 and 2 threads (the slabs of one colour write
+    disjoint points)."""
+    box = _box(kind) if kind != "tiny" else Box((5, 20, 18), (1.0, 1.2, 1.1), default=Periodic())
+    serial, _ = _run(box, True, scheme, iterations)
+    previous = numba.get_num_threads()
+    runs = []
+    try:
+        for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):  # type: ignore[attr-defined]
+            numba.set_num_threads(threads)
+            runs.append(_run(box, True, scheme, iterations, parallel=True))
+    finally:
+        numba.set_num_threads(previous)
+    (one, ib), (two, _) = runs
+    assert ib.markers.nslab == (1 if kind == "tiny" else 4 if kind == "periodic" else 5)
+    # a box of < 6 cells along x: one slab, the markers' order (the serial spreading bit for bit)
+    assert np.array_equal(ib.markers.order, np.arange(ib.markers.n)) == (kind == "tiny")
+    for (f1, m1), (f2, m2), (fs, ms) in zip(one, two, serial, strict=True):
+        assert np.array_equal(m1, m2)
+        assert all(np.array_equal(a, b) for a, b in zip(f1, f2, strict=True))
+        scale = max(np.abs(a).max() for a in fs)
+        assert np.abs(m1 - ms).max() <= 1e-14 * np.abs(ms).max()
+        assert max(np.abs(a - b).max() for a, b in zip(f1, fs, strict=True)) <= 1e-14 * scale
+        if kind == "tiny":
+            assert np.array_equal(m1, ms) and all(np.array_equal(a, b) for a, b in zip(f1, fs, strict=True))
 
 
 @pytest.mark.parametrize("kind", ["periodic", "walls"])
