@@ -18,11 +18,14 @@ node of endocardial node ``i``.
 
 Parts.
 - LV: truncated prolate ellipsoidal shell (endocardial semi-axes ``a`` equatorial, ``c`` to the apex,
-  epicardial ``a + w_eq``, ``c + w_apex``), the apex closed (the polar ring collapsed, degenerate Kuhn
-  tets dropped), cut by the flat base plane ``lv_base_height_mm`` above the equator. Wall coordinates
-  ``(s, phi, t)``: ``u = s u_b(t)`` with ``-c(t) cos u_b(t) = h`` so every layer ends on the base
-  plane; ``t`` 0 endo .. 1 epi. Fibres: ``cos(alpha) e_circ + sin(alpha) e_long`` on the surfaces of
-  constant ``t``, helix angle ``alpha`` linear in ``t`` from +60 deg (endo) to -60 deg (epi).
+  epicardial ``a + w_eq``, ``c + w_apex``), closed at the apex, cut by the flat base plane
+  ``lv_base_height_mm`` above the equator. Wall coordinates ``(s, phi, t)``: ``u = s u_b(t)`` with
+  ``-c(t) cos u_b(t) = h`` so every layer ends on the base plane; ``t`` 0 endo .. 1 epi. Meshed as
+  a layer triangulation in ``(s, phi)`` (an apex node, rings whose node count follows the
+  circumference, so no slivers at the apex) extruded through the wall in prisms, each split into
+  three tets. Fibres: ``cos(alpha) e_circ + sin(alpha) e_long`` on the surfaces of constant ``t``,
+  helix angle ``alpha`` linear in ``t`` from +60 deg (endo) to -60 deg (epi), per tet at its mean
+  ``(s, t)`` and its centroid's azimuth.
 - Base (fibrous skeleton): a membrane from the LV endocardial base ring to the mitral and aortic
   annuli (2-D Delaunay in the base plane, lifted to the tilted mitral annulus by a smooth blend). It is
   part of ``lv_endocardium``, so that surface is closed but for the two orifices.
@@ -515,8 +518,44 @@ def lv_fibre(p: LeftHeartParameters, s: np.ndarray, phi: np.ndarray, t: np.ndarr
     return np.cos(a) * e_circ + np.sin(a) * e_long
 
 
+def _zip_rings(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Triangles joining two closed rings of node indices (both starting at azimuth 0, increasing)."""
+    na, nb = len(a), len(b)
+    out = []
+    i = j = 0
+    while i < na or j < nb:
+        if j >= nb or (i < na and (i + 1) / na <= (j + 1) / nb):
+            out.append((a[i], a[(i + 1) % na], b[j % nb]))
+            i += 1
+        else:
+            out.append((a[i % na], b[(j + 1) % nb], b[j]))
+            j += 1
+    return np.array(out, dtype=np.int64)
+
+
+def _split_prisms(pr: np.ndarray) -> np.ndarray:
+    """Prisms (M, 6) (bottom triangle, then the top nodes above them) -> 3 tets each, every quad face
+    cut through its lowest global node index: neighbours agree, so the tets are conforming
+    (Dompierre et al. 1999; the rule never gives a prism's impossible cyclic configuration)."""
+    pr = pr.copy()
+    top = pr.argmin(axis=1) >= 3
+    pr[top] = pr[top][:, [3, 4, 5, 0, 1, 2]]
+    r = pr[:, :3].argmin(axis=1)
+    for k, perm in ((1, [1, 2, 0, 4, 5, 3]), (2, [2, 0, 1, 5, 3, 4])):
+        pr[r == k] = pr[r == k][:, perm]
+    v = [pr[:, i] for i in range(6)]
+    d15 = np.minimum(v[1], v[5]) < np.minimum(v[2], v[4])
+    t1 = np.where(d15[:, None], np.stack([v[0], v[1], v[2], v[5]], 1), np.stack([v[0], v[1], v[2], v[4]], 1))
+    t2 = np.where(d15[:, None], np.stack([v[0], v[1], v[5], v[4]], 1), np.stack([v[0], v[4], v[2], v[5]], 1))
+    t3 = np.stack([v[0], v[4], v[5], v[3]], 1)
+    return np.concatenate([t1, t2, t3])
+
+
 def _lv_wall(p: LeftHeartParameters, spacing_mm: float):
-    from solver.electrophysiology.meshes import SimplexMesh, _hex_to_tets
+    """LV wall tets: a triangulated layer surface in (s, phi) (a pole node, then rings whose node
+    count follows the circumference, the base ring with ``n_phi``), extruded through ``n_t`` layers
+    of prisms split into tets."""
+    from solver.electrophysiology.meshes import SimplexMesh
 
     h = spacing_mm
     n_t = max(1, int(math.ceil(p.lv_wall_thickness_mm / h)))
@@ -527,33 +566,40 @@ def _lv_wall(p: LeftHeartParameters, spacing_mm: float):
     arc = float(np.linalg.norm(np.diff(xm, axis=0), axis=1).sum())
     n_s = max(4, int(math.ceil(arc / h)))
     s = np.linspace(0.0, 1.0, n_s + 1)
-    phi = 2.0 * np.pi * np.arange(n_phi) / n_phi
+    xr, _, _, _ = _lv_coords(p, s, np.zeros_like(s), np.full_like(s, 0.5))
+    rho = np.hypot(xr[:, 0] - p.lv_axis_x_mm, xr[:, 1] - p.lv_axis_y_mm)
+    counts = np.clip(np.ceil(2 * np.pi * rho / h).astype(int), 6, n_phi)
+    counts[-1] = n_phi
+    # layer surface: node 0 the apex, then ring by ring
+    s_surf, p_surf, rings = [np.zeros(1)], [np.zeros(1)], []
+    start = 1
+    for i in range(1, n_s + 1):
+        n = int(counts[i])
+        s_surf.append(np.full(n, s[i]))
+        p_surf.append(2.0 * np.pi * np.arange(n) / n)
+        rings.append(start + np.arange(n))
+        start += n
+    tris = [np.stack([np.zeros(len(rings[0]), np.int64), rings[0], np.roll(rings[0], -1)], axis=1)]
+    tris += [_zip_rings(rings[i], rings[i + 1]) for i in range(n_s - 1)]
+    tri = np.concatenate(tris)
+    S1, P1 = np.concatenate(s_surf), np.concatenate(p_surf)
     t = np.linspace(0.0, 1.0, n_t + 1)
-    # nodes: the apex line (s = 0, one per t), then rings s > 0 ordered (s, phi, t)
-    S, P, T = np.meshgrid(s[1:], phi, t, indexing="ij")
-    Sn = np.concatenate([np.zeros(n_t + 1), S.ravel()])
-    Pn = np.concatenate([np.zeros(n_t + 1), P.ravel()])
-    Tn = np.concatenate([t, T.ravel()])
+    Sn = np.repeat(S1, n_t + 1)
+    Pn = np.repeat(P1, n_t + 1)
+    Tn = np.tile(t, len(S1))
     pts, _, _, _ = _lv_coords(p, Sn, Pn, Tn)
-    idx = np.empty((n_s + 1, n_phi + 1, n_t + 1), dtype=np.int64)
-    ring = (n_t + 1) + np.arange(n_s * n_phi * (n_t + 1)).reshape(n_s, n_phi, n_t + 1)
-    idx[1:, :n_phi] = ring
-    idx[1:, n_phi] = ring[:, 0]
-    idx[0] = np.arange(n_t + 1)[None, :]
-    cells = _hex_to_tets(idx)
-    srt = np.sort(cells, axis=1)
-    keep = (np.diff(srt, axis=1) > 0).all(axis=1)
-    cells = cells[keep]
+    k = np.arange(n_t)
+    bottom = (tri[:, None, :] * (n_t + 1) + k[None, :, None]).reshape(-1, 3)
+    cells = _split_prisms(np.concatenate([bottom, bottom + 1], axis=1))
     x = pts[cells]
     vol = np.einsum("ij,ij->i", x[:, 1] - x[:, 0], np.cross(x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]))
     neg = vol < 0
     cells[neg] = cells[neg][:, [0, 2, 1, 3]]
-    # cell coordinates for the fibres: mean s and t, circular mean of phi over the non-apex nodes
-    apex = cells < n_t + 1
-    w = (~apex).astype(float)
+    # cell coordinates for the fibres: mean s and t, the centroid's azimuth about the LV axis
     sc = Sn[cells].mean(axis=1)
     tc = Tn[cells].mean(axis=1)
-    pc = np.arctan2((np.sin(Pn[cells]) * w).sum(axis=1), (np.cos(Pn[cells]) * w).sum(axis=1))
+    cen = pts[cells].mean(axis=1)
+    pc = np.arctan2(cen[:, 1] - p.lv_axis_y_mm, cen[:, 0] - p.lv_axis_x_mm)
     fib = lv_fibre(p, sc, pc, tc)
     fib /= np.linalg.norm(fib, axis=1, keepdims=True)
     myo = SimplexMesh(pts, cells.astype(np.int64), fib,
@@ -564,7 +610,7 @@ def _lv_wall(p: LeftHeartParameters, spacing_mm: float):
     endo = (Tn[faces] == 0.0).all(axis=1)
     fe = faces[endo]  # tet-outward = into the cavity; flip below
     fe = fe[:, [0, 2, 1]]
-    base_ring = idx[n_s, :n_phi, 0]
+    base_ring = rings[-1] * (n_t + 1)
     return myo, fe, base_ring
 
 

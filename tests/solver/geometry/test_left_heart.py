@@ -196,8 +196,8 @@ def test_fibres_unit_tangent_and_helix_rule(heart):
     dt = t[m.cells[:, 1:]] - t[m.cells[:, :1]]
     g = np.linalg.solve(J, dt[..., None])[..., 0]  # P1 gradient of the transmural coordinate
     g /= np.linalg.norm(g, axis=1, keepdims=True)
-    # tangent to the wall: measured max |f . grad t| 0.032 at 4 mm, 0.024 at 3 mm
-    assert np.abs(np.einsum("ij,ij->i", g, m.fibres)).max() < 0.05
+    # tangent to the wall: measured max |f . grad t| 0.059 at 4 mm, 0.042 at 3 mm (P1 gradient error)
+    assert np.abs(np.einsum("ij,ij->i", g, m.fibres)).max() < 0.08
     # helix angle measured against the local circumferential direction about the LV axis
     p = heart.params
     rel = x.mean(axis=1) - np.array([p.lv_axis_x_mm, p.lv_axis_y_mm, 0.0])
@@ -207,7 +207,7 @@ def test_fibres_unit_tangent_and_helix_rule(heart):
     el = np.cross(g, ec)
     helix = np.degrees(np.arctan2(np.einsum("ij,ij->i", m.fibres, el), np.einsum("ij,ij->i", m.fibres, ec)))
     rule = p.lv_helix_endo_deg + (p.lv_helix_epi_deg - p.lv_helix_endo_deg) * t[m.cells].mean(axis=1)
-    assert np.abs(helix - rule).max() < 1.5  # measured 0.78 deg (at the apex), 0.22 deg for s > 0.2
+    assert np.abs(helix - rule).max() < 0.2  # measured 0.066 deg at 4 mm
     # LA and leaflet fibres lie in their membranes
     for mesh, fib in ((heart.la_endocardium, heart.la_wall.fibres),
                       *((leaf.mesh, leaf.fibre) for leaf in heart.mitral_leaflets)):
@@ -223,13 +223,25 @@ def test_meshes_are_valid(heart):
     edges = np.stack([np.linalg.norm(x[:, i] - x[:, j], axis=1)
                       for i, j in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))], axis=1)
     quality = 6 * math.sqrt(2) * vol / edges.max(axis=1) ** 3  # 1 for a regular tet
-    assert quality.min() > 0.03  # all positively oriented; measured 0.053 (apex wedges)
+    assert quality.min() > 0.2  # all positively oriented; measured 0.24 (0.27 for a Kuhn cube tet)
     assert len(np.unique(np.sort(m.cells, axis=1), axis=0)) == len(m.cells)
-    # each tet face is shared by at most two tets, boundary = endo + epi + base face
+    # conforming: each tet face is shared by at most two tets and the faces of one tet only lie on
+    # the endocardium, epicardium or base plane
     f = np.sort(np.concatenate([m.cells[:, [1, 2, 3]], m.cells[:, [0, 2, 3]], m.cells[:, [0, 1, 3]],
                                 m.cells[:, [0, 1, 2]]]), axis=1)
-    _, counts = np.unique(f, axis=0, return_counts=True)
+    faces, counts = np.unique(f, axis=0, return_counts=True)
     assert counts.max() == 2
+    t, s = m.node_fields["transmural"][faces[counts == 1]], m.node_fields["s"][faces[counts == 1]]
+    assert ((t == 0).all(axis=1) | (t == 1).all(axis=1) | (s == 1).all(axis=1)).all()
+    # no overlaps or gaps: the tets fill the analytic shell (measured -0.43 % at 4 mm, -0.11 % at 2 mm)
+    p = heart.params
+
+    def trunc(a, c, h):
+        return math.pi * a * a * ((h + c) - (h ** 3 + c ** 3) / (3 * c * c))
+
+    shell = (trunc(p.lv_epi_radius_mm, p.lv_epi_long_mm, p.lv_base_height_mm)
+             - trunc(p.lv_equatorial_radius_mm, p.lv_long_semi_axis_mm, p.lv_base_height_mm))
+    assert vol.sum() == pytest.approx(shell, rel=0.008)
     # triangle meshes: TriangleMesh already checked manifold + consistent orientation
     meshes = [heart.lv_endocardium, heart.la_endocardium, heart.aorta,
               *(leaf.mesh for leaf in heart.mitral_leaflets), *(c.mesh for c in heart.aortic_leaflets)]
@@ -241,7 +253,6 @@ def test_meshes_are_valid(heart):
     # LV endocardium normals point out of the blood pool: into the wall (transmural direction)
     c, n, _ = face_geometry(heart.lv_endocardium.nodes, heart.lv_endocardium.faces)
     wall = heart.lv_endocardium_myo[heart.lv_endocardium.faces].min(axis=1) >= 0
-    p = heart.params
     rel = 1e3 * c[wall] - np.array([p.lv_axis_x_mm, p.lv_axis_y_mm, p.lv_equator_z_mm])
     grad = rel / np.array([p.lv_equatorial_radius_mm, p.lv_equatorial_radius_mm, p.lv_long_semi_axis_mm]) ** 2
     assert (np.einsum("ij,ij->i", n[wall], grad) > 0).all()
