@@ -835,11 +835,39 @@ def _la_surface(p: LeftHeartParameters, mitral: np.ndarray, h: float):
 # ---------------------------------------------------------------------------------------------------
 
 
+def _check_clearances(p: LeftHeartParameters, la_nodes_mm: np.ndarray, aorta: TriangleMesh,
+                      cl: AortaCentreline, n_phi: int) -> None:
+    """Parameters can pass their own checks and still make parts collide: the atrium with the aortic
+    root or arch, the descending aorta with the ventricle. Raise InputError if they do."""
+    grid = 1e3 * aorta.nodes.reshape(n_phi, -1, 3)
+    c = 1e3 * cl.points
+    rmax = np.linalg.norm(grid - c[None], axis=2).max(axis=0)
+    gap = np.full(len(la_nodes_mm), np.inf)
+    seg = np.full(len(la_nodes_mm), -1)
+    for k in range(0, len(c), 64):
+        d = np.linalg.norm(la_nodes_mm[:, None] - c[None, k:k + 64], axis=2) - rmax[None, k:k + 64]
+        j = d.argmin(axis=1)
+        better = d[np.arange(len(d)), j] < gap
+        gap[better] = d[np.arange(len(d)), j][better]
+        seg[better] = cl.segment[k + j[better]]
+    if gap.min() < 0.0:
+        where = "root" if seg[gap.argmin()] == 0 else "arch"
+        raise InputError(f"The atrium collides with the aortic {where}.",
+                         field="mitral_aortic_angle_deg" if where == "root" else "arch_azimuth_deg")
+    x = grid.reshape(-1, 3) - np.array([p.lv_axis_x_mm, p.lv_axis_y_mm, p.lv_equator_z_mm])
+    below = x[:, 2] < p.lv_base_height_mm
+    level = ((x[below, 0] ** 2 + x[below, 1] ** 2) / p.lv_epi_radius_mm ** 2
+             + (x[below, 2] / p.lv_epi_long_mm) ** 2)
+    if below.any() and level.min() <= 1.0:
+        raise InputError("The descending aorta collides with the ventricle.", field="arch_azimuth_deg")
+
+
 def left_heart(params: LeftHeartParameters | None = None, spacing_mm: float = 2.0,
                stenosis: Stenosis | None = None, thickness_ratio: float = 1.0) -> LeftHeart:
     """Build the left heart with Lagrangian edges of about ``spacing_mm``; ``stenosis`` and
     ``thickness_ratio`` go to :func:`aortic_leaflets` (the paper's frozen calcified band, graded
-    thickness)."""
+    thickness). Raises :class:`InputError` for parameters whose parts collide (atrium with the aortic
+    root or arch, descending aorta with the ventricle; checked on the nodes)."""
     from solver.electrophysiology.meshes import SimplexMesh
 
     p = params or LeftHeartParameters()
@@ -882,6 +910,7 @@ def left_heart(params: LeftHeartParameters | None = None, spacing_mm: float = 2.
     cusps = aortic_leaflets(root, lp, stenosis, n_s=max(9, int(math.ceil(arc / h)) + 1),
                             n_t=max(5, int(math.ceil(0.6 * p.aortic_diameter_mm / h)) + 1))
     cusps = [replace(cp, mesh=cp.mesh.with_nodes(cp.mesh.nodes + ann)) for cp in cusps]
+    _check_clearances(p, la_nodes, aorta, centreline, len(aortic_in))
     Lx, Ly, Lz = p.box_lengths_mm
     box = Box(np.zeros(3), 1e-3 * np.array([Lx, Ly, Lz]), (p.box_nodes_xy, p.box_nodes_xy, p.box_nodes_z),
               1e-3 * p.box_spacing_mm, 1e-3 * p.box_margin_mm)

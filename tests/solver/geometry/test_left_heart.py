@@ -315,6 +315,17 @@ def test_bad_parameters_name_the_field(change, field):
     assert e.value.field == field
 
 
+@pytest.mark.parametrize(("change", "field"), [
+    ({"mitral_aortic_angle_deg": 20.0}, "mitral_aortic_angle_deg"),  # atrium into the aortic root
+    ({"arch_azimuth_deg": 90.0}, "arch_azimuth_deg"),  # descending aorta into the ventricle
+    ({"arch_azimuth_deg": 180.0}, "arch_azimuth_deg"),  # arch into the atrium
+])
+def test_colliding_parts_name_the_field(change, field):
+    with pytest.raises(InputError) as e:
+        left_heart(replace(P0, **change), 4.0)
+    assert e.value.field == field
+
+
 def test_bad_spacing_names_the_field():
     with pytest.raises(InputError) as e:
         left_heart(P0, spacing_mm=0.0)
