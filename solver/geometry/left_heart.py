@@ -9,8 +9,9 @@ Usage::
     heart.lv_endocardium, heart.la_endocardium, heart.aorta    # TriangleMesh (m), IB wetted surfaces
 
 Frame and units. One Cartesian frame whose origin is the corner of the Eulerian box; z is the long
-axis (LV apex down, aorta up), the x-z plane through the LV axis is the symmetry plane that holds
-the mitral and aortic centres (mitral towards -x, aortic towards +x). Parameters are mm and degrees.
+axis (LV apex down, aorta up); the x-z plane through the LV axis (the paper's symmetry plane) holds
+the mitral and aortic centres and axes (mitral towards -x, aortic towards +x); the arch leaves it at
+``arch_azimuth_deg`` to pass beside the ventricle. Parameters are mm and degrees.
 TriangleMesh nodes are metres (as :func:`aortic_root_mesh`); the tetrahedral ``myocardium`` is a
 :class:`~solver.electrophysiology.meshes.SimplexMesh` in mm (the EP package's unit) in the same frame:
 ``myocardium.points * 1e-3`` are its metre coordinates, and ``lv_endocardium_myo[i]`` the myocardium
@@ -33,7 +34,9 @@ Parts.
   from the aortic axis (+z) towards -x, its lowest point ``mitral_annulus_lift_mm`` above the base plane.
   Anterior (towards the aorta, ``mitral_anterior_arc_deg`` of the annulus) and posterior leaflets are
   ruled membranes hanging into the LV at ``mitral_leaflet_angle_deg`` from the mitral axis, a
-  half-open stress-free shape, their annulus nodes the annulus ring's nodes (clamped).
+  half-open stress-free shape, their annulus nodes the annulus ring's nodes (clamped). Both have the
+  same node count along their length, so at each commissure the two leaflets' edge nodes coincide
+  (anterior column 0 with the posterior's last, anterior's last with posterior column 0).
 - LA: a spheroid (axis along the mitral axis) truncated by the mitral annulus plane exactly at the
   annulus, with four pulmonary-vein holes (axis-parallel cylinders of ``pv_radius_mm`` about the outward
   normal at the given polar/azimuth angles, azimuth 0 towards the aorta). A triangulated membrane of
@@ -716,7 +719,7 @@ def _mitral_leaflets(p: LeftHeartParameters, ring: np.ndarray, phi: np.ndarray, 
         ph = np.unwrap(ph)
         xi = (ph - ph[0]) / (ph[-1] - ph[0])
         L = p.mitral_commissure_length_mm + (Lmax - p.mitral_commissure_length_mm) * np.sin(np.pi * xi)
-        n_v = max(3, int(math.ceil(Lmax / h)) + 1)
+        n_v = max(3, int(math.ceil(max(p.mitral_anterior_length_mm, p.mitral_posterior_length_mm) / h)) + 1)
         v = np.linspace(0.0, 1.0, n_v)
         er = np.cos(ph)[:, None] * e1 + np.sin(ph)[:, None] * e2
         d = -math.cos(th) * n_m[None, :] - math.sin(th) * er

@@ -118,6 +118,10 @@ def test_mitral_leaflets(heart):
     assert len(set(ant.ring_index) | set(post.ring_index)) == n_ring
     assert len(set(ant.ring_index) & set(post.ring_index)) == 2
     assert len(ant.ring_index) - 1 == pytest.approx(n_ring * P0.mitral_anterior_arc_deg / 360.0, abs=1.0)
+    # the commissural edges coincide node for node
+    na, npo = len(ant.annulus), len(post.annulus)
+    ga, gp = ant.mesh.nodes.reshape(na, -1, 3), post.mesh.nodes.reshape(npo, -1, 3)
+    assert np.abs(ga[0] - gp[-1]).max() < 1e-15 and np.abs(ga[-1] - gp[0]).max() < 1e-15
     for leaf, length in ((ant, P0.mitral_anterior_length_mm), (post, P0.mitral_posterior_length_mm)):
         ring = heart.lv_endocardium.nodes[heart.coupling.mitral_ring_lv[leaf.ring_index]]
         assert np.abs(leaf.mesh.nodes[leaf.annulus] - ring).max() == 0.0
