@@ -38,6 +38,12 @@ rest the true limit is 1.87x the bound's (nodal pressures; 1.53x per element), a
 scheme is stable at 0.95x the true limit and diverges at 1.05x
 (``tests/solver/structure/test_solid.py``). Scale: ``dt ~ h / sqrt((kappa + 4/3 mu) / rho)``, ~25 us
 at h = 1 mm and kappa = 1 MPa.
+
+Limits: explicit only (no implicit integrator yet). Without blood pressure a Nash-Panfilov beat
+(T_a up to ~41 kPa) on :class:`~solver.electrophysiology.meshes.EllipsoidLV` with only the base
+clamped inverts the small tets ringing the open apical hole (~170 ms, cause ``"inverted"``): that
+free ring is pulled shut by the circumferential fibres; with the apical ring clamped too, the same
+beat runs (cavity 90 -> 40 ml and back).
 """
 
 from __future__ import annotations
@@ -100,7 +106,7 @@ class MyocardiumMaterial:
 def boundary_faces(tets: np.ndarray, nodes: np.ndarray) -> np.ndarray:
     """Triangles (B, 3) on the boundary of a tet mesh (faces of one tet only), oriented outward."""
     tets = np.asarray(tets, dtype=np.int64)
-    loc = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])  # outward for a positive tet (0, 1, 2, 3)
+    loc = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])  # face k opposite node k
     tri = tets[:, loc].reshape(-1, 3)
     opp = tets[:, [0, 1, 2, 3]].reshape(-1)
     key = np.sort(tri, axis=1)
