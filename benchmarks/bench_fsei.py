@@ -13,8 +13,8 @@ the ``3d-valve-*`` levels of ``solver/fidelity.py``), the Lagrangian meshes of
 reference row, never run: each component's per-step cost is scaled linearly in its size (cells,
 markers, nodes, tets) from the finest measured level, and it is labelled estimated.
 
-Per level, measured (best and mean of ``--repeats``, wall time and the process's CPU time, Numba
-and FFTW on ``--threads`` threads):
+Per level, measured (best and mean of ``--repeats`` interleaved rounds, each timing every component
+once in turn; wall time and the process's CPU time; Numba and FFTW on ``--threads`` threads):
 
 - fluid: one ``FluidSolver.advance(steps=1, dt)`` (RK3, explicit viscous terms, ``upwind3``
   advection, ``FFTW_ESTIMATE`` plans: the valve scenes' settings), box walls at x, y and z+, open at
@@ -113,17 +113,32 @@ class Sample:
     cpu: float
 
 
-def timed(fn: Callable[[], object], repeats: int, warm: int = 1) -> Sample:
-    for _ in range(warm):
-        fn()
-    wall, cpu = [], []
-    for _ in range(repeats):
-        c0, t0 = time.process_time(), time.perf_counter()
-        fn()
-        wall.append(time.perf_counter() - t0)
-        cpu.append(time.process_time() - c0)
-    i = int(np.argmin(wall))
-    return Sample(float(wall[i]), float(np.mean(wall)), float(cpu[i]))
+class Rounds:
+    """Timings taken in interleaved rounds: every round times each registered function once, in turn,
+    so that the shared machine's load drifts over all of them alike (best of, mean of the rounds)."""
+
+    def __init__(self) -> None:
+        self.fns: dict[str, Callable[[], object]] = {}
+
+    def add(self, key: str, fn: Callable[[], object], warm: int = 1) -> None:
+        for _ in range(warm):  # compile / load the cache, untimed
+            fn()
+        self.fns[key] = fn
+
+    def run(self, repeats: int) -> dict[str, Sample]:
+        wall: dict[str, list[float]] = {k: [] for k in self.fns}
+        cpu: dict[str, list[float]] = {k: [] for k in self.fns}
+        for _ in range(repeats):
+            for k, fn in self.fns.items():
+                c0, t0 = time.process_time(), time.perf_counter()
+                fn()
+                wall[k].append(time.perf_counter() - t0)
+                cpu[k].append(time.process_time() - c0)
+        out = {}
+        for k in self.fns:
+            i = int(np.argmin(wall[k]))
+            out[k] = Sample(float(wall[k][i]), float(np.mean(wall[k])), float(cpu[k][i]))
+        return out
 
 
 def grid_cells(params: LeftHeartParameters, h_mm: float) -> tuple[int, int, int]:
@@ -194,14 +209,16 @@ def measure_level(name: str, h_mm: float, lag_mm: float, repeats: int, threads: 
         f"{budget['steps']} steps/beat; geometry {t_geo:.1f} s", flush=True)
 
     # ---- bandwidth and fluid -------------------------------------------------------------------
-    res["triad_GBs"] = triad_bandwidth(threads, repeats=4) / 1e9
+    rounds = Rounds()
+    bandwidth: list[float] = []
+    rounds.add("triad", lambda: bandwidth.append(triad_bandwidth(threads, repeats=2)))
     blood = FluidParameters(kinematic_viscosity_m2_per_s=NU_BLOOD, density_kg_per_m3=RHO_BLOOD)
     fluid = FluidSolver(box, blood, stepping, threads=threads, planner_effort="FFTW_ESTIMATE")
     Lx, Ly, Lz = lengths
     fluid.set_velocity(u=lambda x, y, z: np.sin(np.pi * x / Lx) * np.cos(2 * np.pi * z / Lz),
                        v=lambda x, y, z: 0.5 * np.sin(np.pi * y / Ly),
                        w=lambda x, y, z: 1.0 + 0.2 * np.cos(np.pi * x / Lx))
-    s_fl = timed(lambda: fluid.advance(steps=1, dt=dt), repeats)
+    rounds.add("fluid", lambda: fluid.advance(steps=1, dt=dt))
     rhs = np.random.default_rng(0).standard_normal(cells)
     pz = fluid.poisson
 
@@ -210,12 +227,10 @@ def measure_level(name: str, h_mm: float, lag_mm: float, repeats: int, threads: 
             pz.rhs[...] = rhs
             pz.solve()
 
-    s_po = timed(poisson3, repeats)
-    t_fft = transform_time(fluid, repeats)
+    rounds.add("poisson", poisson3)
+    fft: list[float] = []
+    rounds.add("fft", lambda: fft.append(transform_time(fluid, 1)))
     res["bytes_per_step"] = step_bytes(fluid)
-    res["fft_ms"] = 1e3 * t_fft
-    log(f"[{name}] fluid {s_fl.best * 1e3:.1f} ms (Poisson x3 {s_po.best * 1e3:.1f} ms), triad "
-        f"{res['triad_GBs']:.1f} GB/s", flush=True)
 
     # ---- IB and loads ----------------------------------------------------------------------------
     nets = membranes(heart)
@@ -236,12 +251,11 @@ def measure_level(name: str, h_mm: float, lag_mm: float, repeats: int, threads: 
             ib(stage)
             ib.apply_sparse(stage, work["u"], work["v"], work["w"], adt)
 
-    s_ib = timed(ib_step, repeats)
+    rounds.add("IB", ib_step)
     mk = ib.markers
     ev = LoadEvaluator(box, mk.n, 1.5, (1, -1))
-    s_ld = timed(lambda: ev.evaluate(pad, mk.X, mk.normal, mk.area, RHO_BLOOD, NU_BLOOD), repeats)
+    rounds.add("loads", lambda: ev.evaluate(pad, mk.X, mk.normal, mk.area, RHO_BLOOD, NU_BLOOD))
     res["markers"] = int(mk.n)
-    log(f"[{name}] IB {s_ib.best * 1e3:.1f} ms, loads {s_ld.best * 1e3:.1f} ms ({mk.n} markers)", flush=True)
 
     # ---- membranes (implicit) and their explicit limit ---------------------------------------------
     rng = np.random.default_rng(1)
@@ -257,16 +271,12 @@ def measure_level(name: str, h_mm: float, lag_mm: float, repeats: int, threads: 
     res["membrane_first_step_s"] = time.perf_counter() - t0
     res["membrane_first_step_cpu_s"] = time.process_time() - c0
     fact0 = sum(n.factorisations for n in imp)
-    s_mb = timed(lambda: advance_networks(imp, dt, loads), repeats, warm=0)
-    res["membrane_refactorisations"] = sum(n.factorisations for n in imp) - fact0
+    rounds.add("membranes", lambda: advance_networks(imp, dt, loads), warm=0)
     res["membrane_nodes"] = int(sum(n.mesh.n_nodes for n in imp))
     verlet = {nm: ex.stable_time_step() for nm, _, ex in nets}
     leaf = [v for nm, v in verlet.items() if nm.startswith(("mitral", "aortic"))]
     res["verlet_leaflet_dt"] = float(min(leaf))
     res["verlet_wall_dt"] = float(min(verlet["la_endocardium"], verlet["aorta"]))
-    log(f"[{name}] membranes {s_mb.best * 1e3:.1f} ms ({res['membrane_nodes']} nodes; first step "
-        f"{res['membrane_first_step_s']:.2f} s), Verlet limit leaflets "
-        f"{res['verlet_leaflet_dt'] * 1e6:.2f} us", flush=True)
 
     # ---- myocardium (explicit tets) ---------------------------------------------------------------
     myo = heart.myocardium
@@ -280,14 +290,10 @@ def measure_level(name: str, h_mm: float, lag_mm: float, repeats: int, threads: 
     res["solid_dt_passive"] = solid.stable_time_step(Ta_kPa=0.0)
     nsub = math.ceil(dt / res["solid_dt"])
     subs: list[int] = []
-    s_sub = timed(lambda: subs.append(solid.advance(dt, None, 0.0)), repeats)
-    per_sub = nsub / float(np.mean(subs))
-    s_so = Sample(s_sub.best * per_sub, s_sub.mean * per_sub, s_sub.cpu * per_sub)
+    rounds.add("myocardium", lambda: subs.append(solid.advance(dt, None, 0.0)))
     res["solid_substeps"] = float(nsub)
     res["tets"] = int(solid.n_tets)
     res["myo_nodes"] = int(solid.n_nodes)
-    log(f"[{name}] myocardium {s_so.best * 1e3:.1f} ms, {res['solid_substeps']:.1f} substeps "
-        f"({solid.n_tets} tets, stable {res['solid_dt'] * 1e6:.1f} us)", flush=True)
 
     # ---- EP (monodomain TNNP on the LV wall and the LA wall) + active tension ------------------------
     apex = np.nonzero(myo.points[:, 2] <= params.lv_apex_z_mm + 2.0 * lag_mm)[0]
@@ -303,18 +309,37 @@ def measure_level(name: str, h_mm: float, lag_mm: float, repeats: int, threads: 
         for ep in eps:
             ep.advance(n_ep * EP_DT_MS)
 
-    s_ep = timed(ep_run, repeats)
+    rounds.add("EP", ep_run)
     tension = ActiveTension(myo.cells)
-    s_ta = timed(lambda: tension.step(eps[0].V, dt * 1e3), repeats)
+    rounds.add("tension", lambda: tension.step(eps[0].V, dt * 1e3))
     res["ep_nodes"] = int(sum(e.mesh.n_nodes for e in eps))
     res["ep_diffusion_substeps"] = int(max(e.n_sub for e in eps))
     res["ep_diffusion_limit_ms"] = float(min(explicit_stability_limit(e.K, e.mass) for e in eps))
     res["ep_ms_timed"] = n_ep * EP_DT_MS
+
+    # ---- the timings, in interleaved rounds ------------------------------------------------------
+    t = rounds.run(repeats)
+    res["triad_GBs"] = max(bandwidth) / 1e9
+    res["fft_ms"] = 1e3 * min(fft)
+    res["membrane_refactorisations"] = sum(n.factorisations for n in imp) - fact0
+    s_fl, s_po, s_ib, s_ld, s_mb, s_ep, s_ta = (t[k] for k in ("fluid", "poisson", "IB", "loads", "membranes",
+                                                             "EP", "tension"))
+    per_sub = nsub / float(np.mean(subs[1:]))  # substeps the timed calls took (stress-free bound)
+    my = t["myocardium"]
+    s_so = Sample(my.best * per_sub, my.mean * per_sub, my.cpu * per_sub)
     per_ms = 1.0 / (n_ep * EP_DT_MS)
     dt_ms = dt * 1e3
     ep = Sample((s_ep.best * per_ms) * dt_ms + s_ta.best, (s_ep.mean * per_ms) * dt_ms + s_ta.mean,
                 (s_ep.cpu * per_ms) * dt_ms + s_ta.cpu)
     res["ep_ms_per_ms"] = 1e3 * s_ep.best * per_ms
+    log(f"[{name}] fluid {s_fl.best * 1e3:.1f} ms (Poisson x3 {s_po.best * 1e3:.1f} ms), triad "
+        f"{res['triad_GBs']:.1f} GB/s", flush=True)
+    log(f"[{name}] IB {s_ib.best * 1e3:.1f} ms, loads {s_ld.best * 1e3:.1f} ms ({mk.n} markers)", flush=True)
+    log(f"[{name}] membranes {s_mb.best * 1e3:.1f} ms ({res['membrane_nodes']} nodes; first step "
+        f"{res['membrane_first_step_s']:.2f} s), Verlet limit leaflets "
+        f"{res['verlet_leaflet_dt'] * 1e6:.2f} us", flush=True)
+    log(f"[{name}] myocardium {s_so.best * 1e3:.1f} ms, {res['solid_substeps']:.1f} substeps "
+        f"({solid.n_tets} tets, stable {res['solid_dt'] * 1e6:.1f} us)", flush=True)
     log(f"[{name}] EP {res['ep_ms_per_ms']:.1f} ms per simulated ms ({res['ep_nodes']} nodes, "
         f"{res['ep_diffusion_substeps']} diffusion substeps), tension {s_ta.best * 1e3:.2f} ms", flush=True)
 
