@@ -1,0 +1,193 @@
+"""Myocardium (TetSolid) <-> fluid through the MLS immersed boundary (``solver.coupling.myocardium``).
+
+Scene: the LV wall of ``left_heart(spacing_mm=5)`` (5994 tets, base ring clamped), its endocardium
+(999 faces, the markers at their centroids) in a 96 mm box of blood at 24^3 (4 mm cells), closed walls,
+the pressure reference at a point in the box's top corner. The explicit (loosely coupled) scheme is
+stable only while the blood's added mass on the wall is below the wall's own: at the physiological
+tissue density (1050 kg/m^3) the lagged loads blow up in a few steps (``test_physiological_density_
+diverges_cleanly``; at rest the round-off grows x4.5 a step), so the other tests use a wall ten times
+as dense (a stand-in for a stabilised coupling; the mechanism, loads, flux and records are what they
+check), its loads relaxed by 0.5 during the contraction.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from solver.coupling.myocardium import MyocardiumCoupling, SolidSurfaceBody, disk_flux, probe_pressure
+from solver.errors import InputError, SolverDiverged
+from solver.fluid import FluidParameters, FluidSolver, TimeStepping
+from solver.geometry.left_heart import left_heart
+from solver.grid import Box
+from solver.ib import ImmersedBoundary
+from solver.structure.solid import MyocardiumMaterial, TetSolid, boundary_faces
+
+RHO, NU = 1060.0, 3.5e-6
+L, ORIGIN = 0.096, (0.004, 0.004, 0.0)
+REF = (0.09, 0.09, 0.092)  # pressure reference: top corner of the box, outside the heart
+
+
+@pytest.fixture(scope="module")
+def heart():
+    return left_heart(spacing_mm=5.0)
+
+
+def endocardial_faces(heart) -> np.ndarray:
+    m = heart.myocardium
+    nm = heart.lv_endocardium_myo
+    endo = np.zeros(m.n_nodes, dtype=bool)
+    endo[nm[nm >= 0]] = True
+    bf = boundary_faces(m.cells, m.points)
+    return bf[endo[bf].all(axis=1)]
+
+
+def scene(heart, density=10500.0, n=24, ta=None, relaxation=1.0, refine=0):
+    m, p = heart.myocardium, heart.params
+    base = np.abs(m.points[:, 2] - p.base_z_mm) < 1e-6
+    solid = TetSolid.from_mesh(m, MyocardiumMaterial(density_kg_per_m3=density), clamped=base)
+    body = SolidSurfaceBody(solid, endocardial_faces(heart), refine=refine)
+    box = Box((n, n, n), (L, L, L), origin=ORIGIN)
+    fluid = FluidSolver(box, FluidParameters(kinematic_viscosity_m2_per_s=NU, density_kg_per_m3=RHO),
+                        TimeStepping(viscous="explicit"), planner_effort="FFTW_ESTIMATE", threads=1)
+    ib = ImmersedBoundary(box, [body], iterations=2, density_kg_per_m3=RHO)
+    ib.attach(fluid)
+    cp = MyocardiumCoupling(fluid, ib, body, active_tension=ta, reference_point_m=REF, relaxation=relaxation)
+    cp.attach()
+    return fluid, solid, body, cp
+
+
+def test_surface_body_orientation_refinement_and_load_transfer(heart):
+    m = heart.myocardium
+    solid = TetSolid.from_mesh(m)
+    faces = endocardial_faces(heart)  # boundary_faces: normals out of the tissue, into the blood
+    b0 = SolidSurfaceBody(solid, faces)
+    assert b0.flipped == len(faces)  # turned to point out of the blood, like left_heart's surfaces
+    v0 = b0.cavity_volume()
+    assert 110e-6 < v0 < 125e-6  # the LV cavity up to the base plane (left_heart: 125 mL with the base)
+    b1 = SolidSurfaceBody(solid, faces[:, [0, 2, 1]], refine=1)  # either orientation given
+    assert b1.flipped == 0 and len(b1.faces) == 4 * len(faces)
+    assert abs(b1.cavity_volume() - v0) < 1e-12
+    x1 = b1.nodes(0.0)
+    a, b, c = x1[b1.faces[:, 0]], x1[b1.faces[:, 1]], x1[b1.faces[:, 2]]
+    vol1 = np.einsum("ij,ij->", a, np.cross(b, c)) / 6.0
+    a, b, c = (solid.x[b0.solid_nodes][b0.faces[:, k]] for k in range(3))
+    assert abs(vol1 - np.einsum("ij,ij->", a, np.cross(b, c)) / 6.0) < 1e-12  # same surface
+    # loads: the transpose of the interpolation keeps the total force and moment
+    rng = np.random.default_rng(0)
+    F = rng.normal(size=(len(b1.faces), 3))
+    out = b1.to_solid(F, np.zeros_like(solid.x))
+    assert np.allclose(out.sum(axis=0), F.sum(axis=0), rtol=0, atol=1e-10)
+    Xf = x1[b1.faces].mean(axis=1)
+    assert np.allclose(np.cross(solid.x, out).sum(axis=0), np.cross(Xf, F).sum(axis=0), atol=1e-10)
+    # node_map path (lv_endocardium numbering), and what it refuses
+    nm, fe = heart.lv_endocardium_myo, heart.lv_endocardium.faces
+    mapped = fe[(nm[fe] >= 0).all(axis=1)]
+    with pytest.raises(InputError):
+        SolidSurfaceBody(solid, fe, nm)  # base-membrane faces have no myocardium nodes
+    endo_set = {tuple(sorted(f)) for f in faces.tolist()}
+    wall = np.array([f for f in mapped.tolist() if tuple(sorted(nm[f].tolist())) in endo_set])
+    assert len(wall) == len(faces)  # lv_endocardium's wall faces are the myocardium's endocardium
+    assert abs(SolidSurfaceBody(solid, wall, nm).cavity_volume() - v0) < 1e-12
+    with pytest.raises(InputError):
+        SolidSurfaceBody(solid, m.cells[:5, :3])  # interior or non-boundary faces
+
+
+def test_at_rest_nothing_moves(heart):
+    fluid, solid, body, cp = scene(heart, ta=lambda t: 0.0)
+    fluid.advance(steps=20, dt=1e-3)
+    # round-off only (stress-free solid, no tension, no load): measured max node speed 8e-14 m/s,
+    # fluid 1.5e-13 m/s, volume change 4e-19 m^3, |mean pressure| 9e-11 Pa over 20 steps (bounded;
+    # at the physiological density the same round-off grows x4.5 per step, the added-mass limit)
+    assert float(np.abs(solid.v).max()) < 1e-11
+    assert fluid.diagnostics().max_velocity < 1e-11
+    V = cp.series("cavity_volume_m3")
+    assert float(np.abs(V - V[0]).max()) < 1e-16
+    assert float(np.abs(cp.series("mean_pressure_Pa")).max()) < 1e-8
+
+
+@pytest.fixture(scope="module")
+def ramp(heart):
+    """T_a from 0 at 20 kPa / 40 ms, 30 fluid steps of 1 ms, loads relaxed by 0.5 (without: the
+    pressure alternates step to step from ~15 ms, growing x1.3 a step by 30 ms, at this density and
+    grid); the flux through base-plane disks and the cavity-centre pressure."""
+    fluid, solid, body, cp = scene(heart, ta=lambda t: 20.0 * min(t / 0.04, 1.0), relaxation=0.5)
+    p = heart.params
+    zb = 1e-3 * p.base_z_mm
+    axis = (1e-3 * p.lv_axis_x_mm, 1e-3 * p.lv_axis_y_mm, 0.0)
+    h = L / fluid.box.cells[0]
+    rec = []
+
+    def hook(fl, step, t, dt):
+        r = 1e-3 * p.lv_base_radius_mm
+        rec.append((disk_flux(fl, 2, zb, axis, r), disk_flux(fl, 2, zb, axis, r - h),
+                    disk_flux(fl, 2, zb, axis, r + h),
+                    probe_pressure(fl, (axis[0], axis[1], 0.05)) - probe_pressure(fl, REF)))
+
+    fluid.add_post_step(hook)
+    fluid.advance(steps=30, dt=1e-3)
+    return cp, np.array(rec)
+
+
+def test_contraction_ejects_through_the_base(ramp):
+    cp, rec = ramp
+    t, V = cp.series("time_s"), cp.series("cavity_volume_m3")
+    assert np.isfinite(V).all() and np.all(np.diff(V) < 0.0)  # the cavity shrinks every step
+    assert V[0] - V[-1] > 10e-6  # measured 19.6 mL of 118.7 over 30 ms
+    dVdt = np.gradient(V, t)
+    # the records' wall flux is dV/dt of the moving wall (base clamped): measured within 0.4 %
+    wf = cp.series("wall_flux_m3_per_s")
+    late = slice(10, None)
+    assert abs(wf[late].sum() / dVdt[late].sum() - 1.0) < 0.05
+    # fluid flux out through the disk of the base ring vs -dV/dt (steps 10..30): the rest leaks through
+    # the IB wall under the transmural pressure (measured 0.817 at 24^3, with or without refined
+    # markers; 0.775 at 32^3); a disk a cell narrower misses flow, one a cell wider takes in the
+    # return flow outside the rim (measured 0.61 and 0.65)
+    q = [rec[late, k].sum() / -dVdt[late].sum() for k in range(3)]
+    assert 0.72 < q[0] < 0.92
+    assert q[0] > max(q[1], q[2])
+
+
+def test_blood_resists_the_contraction(ramp):
+    cp, rec = ramp
+    pm = cp.series("mean_pressure_Pa")[2:]
+    # the cavity is pressurised against the outside: measured 2.4 kPa mean on the endocardium and 2.8
+    # kPa at the cavity centre at 30 ms (T_a 15 kPa); rising every step (by 48..80 Pa at the end)
+    assert np.all(pm > 0.0) and pm[-1] > 1500.0
+    assert np.all(np.diff(pm[5:]) > 0.0)
+    assert np.all(rec[2:, 3] > 0.0)
+    assert np.all(cp.series("fluid_power_W")[2:] < 0.0)  # the blood's loads do negative work on the wall
+    assert np.isfinite(cp.series("kinetic_energy_J")).all()
+    assert np.isfinite(cp.series("elastic_energy_J")).all() and cp.series("elastic_energy_J")[-1] > 0.0
+    assert min(cp.series("substeps")) >= 1
+    assert cp.timings_s["solid"] > 0.0 and cp.timings_s["loads"] > 0.0
+
+
+def test_physiological_density_diverges_cleanly(heart):
+    # the blood's added mass on the 10 mm wall exceeds its mass: the lagged loads alternate and grow
+    # (measured x -4.5 per step at 32^3), caught as a node speed above 10 m/s
+    fluid, solid, body, cp = scene(heart, density=1050.0, ta=lambda t: 20.0 * min(t / 0.04, 1.0))
+    with pytest.raises(SolverDiverged) as err:
+        fluid.advance(steps=30, dt=1e-3)
+    assert err.value.cause in ("speed", "inverted", "nan", "cfl")
+    assert all(np.isfinite(r.cavity_volume_m3) for r in cp.history)
+
+
+def test_too_large_step_raises(heart):
+    fluid, solid, body, cp = scene(heart, ta=lambda t: 20.0 * min(t / 0.04, 1.0))
+    with pytest.raises(SolverDiverged):
+        fluid.advance(steps=40, dt=1e-2)
+    assert all(np.isfinite(r.cavity_volume_m3) for r in cp.history)
+
+
+def test_input_checks(heart):
+    fluid, solid, body, cp = scene(heart, n=8, refine=0)
+    with pytest.raises(InputError):
+        cp.attach()  # twice
+    other = SolidSurfaceBody(solid, endocardial_faces(heart))
+    with pytest.raises(InputError):
+        MyocardiumCoupling(fluid, cp.ib, other)
+    with pytest.raises(InputError):
+        MyocardiumCoupling(fluid, cp.ib, body, relaxation=0.0)
+    with pytest.raises(InputError):
+        SolidSurfaceBody(solid, endocardial_faces(heart), refine=4)
