@@ -559,7 +559,7 @@ def write_doc(text: str) -> None:
 def main(argv: list[str] | None = None) -> list[dict]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--levels", nargs="+", default=list(DEFAULT_LEVELS), choices=sorted(LEVELS))
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--threads", type=int, default=min(2, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
     ap.add_argument("--ep-ms", type=float, default=2.0, help="simulated EP time per timed sample (ms)")
     ap.add_argument("--tiny", action="store_true", help="one tiny level (10 mm cells): the smoke test")
