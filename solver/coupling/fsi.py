@@ -141,11 +141,11 @@ def advance_networks(networks: list[SpringNetwork], dt: float, loads: list[np.nd
     releases the GIL; the bodies are independent, so the results are the same bit for bit as one
     after another). All of them advance before an error of one (the first network's, in the list's
     order) is raised; one after another, the networks after a failing one would not advance."""
+    if len(loads) != len(networks):
+        raise InputError("Give one load array per network.", field="loads")
     threads = numba.get_num_threads()
     if threads <= 1 or len(networks) <= 1:
         return [net.advance(dt, nl) for net, nl in zip(networks, loads, strict=True)]
-    if len(loads) != len(networks):
-        raise InputError("Give one load array per network.", field="loads")
     pool = _pool(min(threads, len(networks)))
     order = sorted(range(len(networks)), key=lambda k: -networks[k].mesh.n_nodes)
     futures = {k: pool.submit(networks[k].advance, dt, loads[k]) for k in order}
