@@ -4,7 +4,7 @@
 :class:`~solver.structure.solid.TetSolid` (the endocardium of the LV wall): its markers (face
 centroids) follow the solid's current positions and impose its velocities on the fluid.
 :class:`MyocardiumCoupling` closes the loop after every fluid step (a post-step hook, so it works with
-``fluid.advance(steps=..., dt=...)`` and ``advance(duration=...)``)::
+``fluid.advance(steps=..., dt=...)`` and ``advance(duration=...)``; explicit coupling)::
 
     1. fluid RK3 step: the IB imposes the wall's node velocities at the markers
     2. blood-side loads F = (-(p - p_ref) n_b + tau . n_b) A per wetted face (LoadEvaluator, one side:
@@ -22,8 +22,14 @@ with or without active tension, whatever dt; ten times as dense it is marginal (
 a 20 kPa ramp). ``relaxation`` w < 1 applies ``F = w F_new + (1 - w) F_prev`` (for a single mode of
 added-mass ratio r the lagged loads' factor per step is ``(1 - w) - w r``, stable for w < 2 / (1 + r)):
 w = 0.5 makes the dense wall smooth, but at the physiological density w = 0.3 only delays it (a
-slow, growing pressure oscillation from ~25 ms) and w = 0.15 is unstable again. A physiological
-myocardium needs a stabilised (implicit or strongly coupled) scheme; this one is the mechanism.
+slow, growing pressure oscillation from ~25 ms) and w = 0.15 is unstable again.
+
+:meth:`MyocardiumCoupling.step` is the strongly coupled alternative (drive the fluid with it instead
+of attaching the hook): per fluid step, fixed-point iterations on the wetted nodes' loads with
+Aitken's dynamic relaxation, the fluid and the solid restarted from copies of their states each
+iteration. At the physiological density, same scene, 24^3: 8-10 iterations per step to a relative
+load residual of 1e-3, smooth pressure and volume over a 30 ms ramp; each iteration costs a fluid
+and a solid step (the solid, 5994 tets sub-cycled 35 times, is most of it at this size).
 
 Conventions. The body's faces are oriented with normals out of the blood (into the tissue), like
 ``left_heart``'s surfaces (the constructor flips faces given the other way, deciding from the tet
@@ -37,9 +43,11 @@ Records (``history``, one :class:`MyocardiumRecord` per fluid step): cavity volu
 by fans, :func:`~solver.structure.solid.cavity_volume`), the wetted surface's volume flux
 ``sum_f A_f n_f . v_f`` (the rate at which the wall displaces blood, = dV/dt of the cavity when its
 openings do not move), the area-mean blood-side pressure, the power of the fluid loads on the solid,
-its kinetic and passive elastic energies and substeps. ``timings_s`` accumulates the wall time of the
-loads and of the solid. Divergence (non-finite loads, the solid's own checks, a node speed above
-``max_speed_m_per_s``) raises :class:`~solver.errors.SolverDiverged` naming the step and the cause.
+its kinetic and passive elastic energies, substeps (and :meth:`~MyocardiumCoupling.step`'s
+iterations and residual). ``timings_s`` accumulates the wall time of the loads and of the solid (and,
+with ``step``, of the fluid steps, IB included). Divergence (non-finite loads, the solid's own
+checks, a node speed above ``max_speed_m_per_s``) raises :class:`~solver.errors.SolverDiverged`
+naming the step and the cause.
 
 Helpers: :func:`probe_pressure` (trilinear pressure at a point, Pa) and :func:`disk_flux` (the fluid's
 volume flux through a disk on a grid face plane, exact on the staggered grid).
@@ -281,6 +289,8 @@ class MyocardiumRecord:
     elastic_energy_J: float
     substeps: int
     max_node_speed_m_per_s: float
+    iterations: int = 1
+    load_residual: float = 0.0
 
 
 class MyocardiumCoupling:
@@ -302,7 +312,8 @@ class MyocardiumCoupling:
         plain explicit.
     max_speed_m_per_s : a node speed above this raises :class:`SolverDiverged` (cause ``"speed"``).
 
-    Register with :meth:`attach` (after ``ib.attach``); ``history`` holds a
+    Register with :meth:`attach` (after ``ib.attach``; explicit), or call :meth:`step` for each
+    fluid step instead (strongly coupled); ``history`` holds a
     :class:`MyocardiumRecord` per fluid step, ``loads`` the evaluator (``force_N``, ``pressure_Pa``
     per face of the last step), ``node_forces_N`` the nodal fluid loads of the last step and
     ``applied_forces_N`` the (relaxed) external forces the solid advanced with.
@@ -343,8 +354,9 @@ class MyocardiumCoupling:
         self.node_forces_N = np.zeros((n, 3))
         self.applied_forces_N = np.zeros((n, 3))
         self._first = True
+        self._saved: dict[str, np.ndarray] | None = None
         self.history: list[MyocardiumRecord] = []
-        self.timings_s = {"loads": 0.0, "solid": 0.0}
+        self.timings_s = {"loads": 0.0, "solid": 0.0, "fluid": 0.0}
         self.p_ref_last_Pa = self.p_ref_Pa
         self._attached = False
 
@@ -362,8 +374,8 @@ class MyocardiumCoupling:
             return None
         return self.active_tension(t)
 
-    def __call__(self, fluid: FluidSolver, step: int, time_s: float, dt_s: float) -> None:
-        t0 = time.perf_counter()
+    def _fluid_loads(self, fluid: FluidSolver, step: int, time_s: float) -> float:
+        """Blood-side loads of the current fluid fields into ``node_forces_N``; the mean pressure."""
         mk = self.ib.markers
         s, e = mk.ranges[self.index]
         if self.reference_point_m is not None:
@@ -375,21 +387,14 @@ class MyocardiumCoupling:
             raise SolverDiverged(f"Fluid loads on the myocardium are not finite at step {step}.", step=step,
                                  time_s=time_s, cause="nan")
         self.body.to_solid(ev.force_N, self.node_forces_N)
-        fext = self.applied_forces_N
-        if self._first or self.relaxation == 1.0:
-            np.copyto(fext, self.node_forces_N)
-            self._first = False
-        else:  # F_applied = w F + (1 - w) F_applied,prev
-            fext *= 1.0 - self.relaxation
-            fext += self.relaxation * self.node_forces_N
         area = mk.area[s:e]
-        mean_p = float(np.dot(ev.pressure_Pa[:, 0], area) / area.sum())
-        t1 = time.perf_counter()
+        return float(np.dot(ev.pressure_Pa[:, 0], area) / area.sum())
+
+    def _advance_solid(self, dt_s: float, forces: np.ndarray, ta: float | np.ndarray | None, step: int,
+                       time_s: float) -> int:
         sol = self.solid
-        power = float(np.einsum("ij,ij->", self.node_forces_N, sol.v))  # at the step's start velocities
         try:
-            subs = sol.advance(dt_s, fext, self._tension(time_s - 0.5 * dt_s), safety=self.safety,
-                               max_substeps=self.max_substeps)
+            subs = sol.advance(dt_s, forces, ta, safety=self.safety, max_substeps=self.max_substeps)
         except SolverDiverged as err:
             raise SolverDiverged(f"Myocardium coupling, fluid step {step}: {err}", step=step, time_s=time_s,
                                  cause=err.cause) from err
@@ -399,11 +404,117 @@ class MyocardiumCoupling:
                                  f"at fluid step {step}, t = {time_s:.6g} s (unstable coupling: the blood's "
                                  "added mass above the wall's? see solver.coupling.myocardium).",
                                  step=step, time_s=time_s, cause="speed")
+        return subs
+
+    def _record(self, step: int, time_s: float, mean_p: float, power: float, subs: int, iterations: int,
+                residual: float) -> None:
+        sol = self.solid
+        vmax = float(np.sqrt(np.einsum("ij,ij->i", sol.v, sol.v).max()))
+        self.history.append(MyocardiumRecord(step, time_s, self.body.cavity_volume(), self.body.wall_flux(),
+                                             mean_p, power, sol.kinetic_energy(), sol.energy_J, subs, vmax,
+                                             iterations, residual))
+
+    def __call__(self, fluid: FluidSolver, step: int, time_s: float, dt_s: float) -> None:
+        """The explicit coupling: the post-step hook :meth:`attach` registers."""
+        t0 = time.perf_counter()
+        mean_p = self._fluid_loads(fluid, step, time_s)
+        fext = self.applied_forces_N
+        if self._first or self.relaxation == 1.0:
+            np.copyto(fext, self.node_forces_N)
+            self._first = False
+        else:  # F_applied = w F + (1 - w) F_applied,prev
+            fext *= 1.0 - self.relaxation
+            fext += self.relaxation * self.node_forces_N
+        t1 = time.perf_counter()
+        power = float(np.einsum("ij,ij->", self.node_forces_N, self.solid.v))  # at the step's start
+        subs = self._advance_solid(dt_s, fext, self._tension(time_s - 0.5 * dt_s), step, time_s)
         t2 = time.perf_counter()
         self.timings_s["loads"] += t1 - t0
         self.timings_s["solid"] += t2 - t1
-        self.history.append(MyocardiumRecord(step, time_s, self.body.cavity_volume(), self.body.wall_flux(),
-                                             mean_p, power, sol.kinetic_energy(), sol.energy_J, subs, vmax))
+        self._record(step, time_s, mean_p, power, subs, 1, 0.0)
+
+    def step(self, dt_s: float, tolerance: float = 1e-3, max_iterations: int = 30,
+             omega0: float = 0.3) -> int:
+        """One strongly coupled step of ``dt_s`` (do not :meth:`attach` for this): fixed-point
+        iterations on the wetted nodes' loads with Aitken's dynamic relaxation (Kuettler & Wall 2008)::
+
+            F~_0 = the last step's loads
+            repeat: solid from t_n with F~_k (and T_a(t_n + dt/2)) -> x, v at t_n+1
+                    fluid from t_n with the IB at x, v                -> loads F(F~_k)
+                    R_k = F - F~_k;  stop when |R_k| < tolerance |F|
+                    w_k = -w_k-1 (R_k-1 . (R_k - R_k-1)) / |R_k - R_k-1|^2   (w_0 = omega0, clipped
+                    to [0.02, 1]);  F~_k+1 = F~_k + w_k R_k
+
+        Both states are restored from copies before each iteration after the first (the fluid's
+        velocity, pressure, time and step count; the solid's positions, velocities and time), so the
+        fluid's other post-step hooks are held back and run once, after the converged iteration; use
+        the IB's ``"predictor"`` scheme (the two-stage one accumulates forces across calls). Stable
+        where the explicit coupling is not (the added-mass ratio above one); each iteration costs a
+        fluid step and a solid step. Returns the iterations; :class:`SolverDiverged` (cause
+        ``"coupling"``) if they do not converge."""
+        if self._attached:
+            raise InputError("step() drives the fluid itself: do not attach() the coupling as well.",
+                             field="attach")
+        if not (math.isfinite(tolerance) and tolerance > 0.0) or max_iterations < 1:
+            raise InputError("tolerance must be > 0 and max_iterations >= 1.", field="tolerance")
+        fl, sol = self.fluid, self.solid
+        if self._saved is None:
+            self._saved = {k: a.copy() for k, a in fl.padded.items()}
+        else:
+            for k, a in fl.padded.items():
+                np.copyto(self._saved[k], a)
+        t_f, n_f = fl.time_s, fl.step_count
+        x0, v0, t_s, n_s = sol.x.copy(), sol.v.copy(), sol.time_s, sol.substeps_taken
+        ta = self._tension(t_f + 0.5 * dt_s)
+        Ft = self.applied_forces_N  # the last step's converged loads (zero at the start)
+        omega = float(omega0)
+        R_prev: np.ndarray | None = None
+        hooks = fl._post_steps
+        fl._post_steps = []
+        res = math.inf
+        try:
+            for it in range(max_iterations):
+                if it:
+                    sol.set_positions(x0, v0)
+                    sol.time_s, sol.substeps_taken = t_s, n_s
+                    for k, a in fl.padded.items():
+                        np.copyto(a, self._saved[k])
+                    fl.time_s, fl.step_count = t_f, n_f
+                t0 = time.perf_counter()
+                subs = self._advance_solid(dt_s, Ft, ta, n_f, t_f + dt_s)
+                t1 = time.perf_counter()
+                fl.advance(steps=1, dt=dt_s)
+                t2 = time.perf_counter()
+                mean_p = self._fluid_loads(fl, n_f, fl.time_s)
+                self.timings_s["solid"] += t1 - t0
+                self.timings_s["fluid"] += t2 - t1
+                self.timings_s["loads"] += time.perf_counter() - t2
+                R = self.node_forces_N - Ft
+                res = float(np.linalg.norm(R)) / max(float(np.linalg.norm(self.node_forces_N)), 1e-300)
+                if res < tolerance:
+                    break
+                if R_prev is not None:
+                    d = R - R_prev
+                    dd = float(np.einsum("ij,ij->", d, d))
+                    if dd > 0.0:
+                        omega = -omega * float(np.einsum("ij,ij->", R_prev, d)) / dd
+                    omega = min(max(omega, 0.02), 1.0)
+                    R_prev += d  # R_prev = R
+                else:
+                    R_prev = R.copy()
+                Ft += omega * R
+            else:
+                raise SolverDiverged(f"Myocardium coupling did not converge in {max_iterations} iterations "
+                                     f"at step {n_f} (relative load residual {res:.3g}).", step=n_f,
+                                     time_s=fl.time_s, cause="coupling")
+        finally:
+            fl._post_steps = hooks
+        np.copyto(Ft, self.node_forces_N)  # the next step's first guess
+        power = float(np.einsum("ij,ij->", self.node_forces_N, v0))  # at the step's start velocities
+        self._record(n_f, fl.time_s, mean_p, power, subs, it + 1, res)
+        for hook in hooks:
+            hook(fl, n_f, fl.time_s, dt_s)
+        return it + 1
 
     def series(self, name: str) -> np.ndarray:
         """One field of ``history`` as an array (e.g. ``"cavity_volume_m3"``)."""

@@ -42,7 +42,7 @@ def endocardial_faces(heart) -> np.ndarray:
     return bf[endo[bf].all(axis=1)]
 
 
-def scene(heart, density=10500.0, n=24, ta=None, relaxation=1.0, refine=0):
+def scene(heart, density=10500.0, n=24, ta=None, relaxation=1.0, refine=0, attach=True):
     m, p = heart.myocardium, heart.params
     base = np.abs(m.points[:, 2] - p.base_z_mm) < 1e-6
     solid = TetSolid.from_mesh(m, MyocardiumMaterial(density_kg_per_m3=density), clamped=base)
@@ -53,7 +53,8 @@ def scene(heart, density=10500.0, n=24, ta=None, relaxation=1.0, refine=0):
     ib = ImmersedBoundary(box, [body], iterations=2, density_kg_per_m3=RHO)
     ib.attach(fluid)
     cp = MyocardiumCoupling(fluid, ib, body, active_tension=ta, reference_point_m=REF, relaxation=relaxation)
-    cp.attach()
+    if attach:
+        cp.attach()
     return fluid, solid, body, cp
 
 
@@ -171,6 +172,27 @@ def test_physiological_density_diverges_cleanly(heart):
         fluid.advance(steps=30, dt=1e-3)
     assert err.value.cause in ("speed", "inverted", "nan", "cfl")
     assert all(np.isfinite(r.cavity_volume_m3) for r in cp.history)
+
+
+def test_strong_coupling_runs_at_the_physiological_density(heart):
+    # where the explicit coupling diverges (the test above), Aitken-relaxed iterations converge:
+    # measured 8-10 iterations per step to 1e-3 at 24^3 over 30 steps, the pressure rising smoothly to
+    # 2.7 kPa, 22.8 mL ejected in 30 ms, disk flux / -dV/dt 0.86 (here the first 8 steps)
+    fluid, solid, body, cp = scene(heart, density=1050.0, ta=lambda t: 20.0 * min(t / 0.04, 1.0),
+                                   attach=False)
+    seen = []
+    fluid.add_post_step(lambda fl, step, t, dt: seen.append(step))
+    its = [cp.step(1e-3, tolerance=1e-3) for _ in range(8)]
+    assert seen == list(range(8))  # other hooks once per step, after the converged iteration
+    assert max(its) <= 15 and all(r.load_residual < 1e-3 for r in cp.history)
+    V = cp.series("cavity_volume_m3")
+    assert np.all(np.diff(V) < 0.0)
+    pm = cp.series("mean_pressure_Pa")
+    assert np.all(pm[1:] > 0.0) and np.all(np.diff(pm[2:]) > 0.0)  # measured 50 .. 1000 Pa
+    assert np.all(cp.series("fluid_power_W")[2:] < 0.0)
+    assert fluid.step_count == 8 and abs(fluid.time_s - 8e-3) < 1e-12 and abs(solid.time_s - 8e-3) < 1e-12
+    with pytest.raises(InputError):
+        cp.attach() or cp.step(1e-3)  # step() drives the fluid: not with the hook as well
 
 
 def test_too_large_step_raises(heart):
