@@ -60,6 +60,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 
@@ -451,12 +452,22 @@ class MyocardiumCoupling:
         the IB's ``"predictor"`` scheme (the two-stage one accumulates forces across calls). Stable
         where the explicit coupling is not (the added-mass ratio above one); each iteration costs a
         fluid step and a solid step. Returns the iterations; :class:`SolverDiverged` (cause
-        ``"coupling"``) if they do not converge."""
+        ``"coupling"``) if they do not converge. The whole step runs with the fluid's ``threads`` (if
+        it set any)."""
         if self._attached:
             raise InputError("step() drives the fluid itself: do not attach() the coupling as well.",
                              field="attach")
         if not (math.isfinite(tolerance) and tolerance > 0.0) or max_iterations < 1:
             raise InputError("tolerance must be > 0 and max_iterations >= 1.", field="tolerance")
+        previous = numba.get_num_threads()
+        if self.fluid.threads:  # the loads and the solid with the fluid's threads, as inside its steps
+            numba.set_num_threads(self.fluid.threads)
+        try:
+            return self._step(dt_s, tolerance, max_iterations, omega0)
+        finally:
+            numba.set_num_threads(previous)
+
+    def _step(self, dt_s: float, tolerance: float, max_iterations: int, omega0: float) -> int:
         fl, sol = self.fluid, self.solid
         if self._saved is None:
             self._saved = {k: a.copy() for k, a in fl.padded.items()}
