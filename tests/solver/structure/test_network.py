@@ -10,6 +10,7 @@ import pytest
 from solver.errors import InputError, SolverDiverged
 from solver.structure import MembraneMaterial, SpringNetwork, grid_surface, icosphere
 from solver.structure import kernels as K
+from tests.solver.structure.fd import fd_gradient
 
 R = 5e-3
 
@@ -32,18 +33,6 @@ def sheet_network() -> SpringNetwork:
                          clamped=clamped)
 
 
-def fd_gradient(net: SpringNetwork, x: np.ndarray, step: float) -> np.ndarray:
-    g = np.zeros_like(x)
-    for i in range(x.shape[0]):
-        for k in range(3):
-            xp = x.copy()
-            xp[i, k] += step
-            xm = x.copy()
-            xm[i, k] -= step
-            g[i, k] = (net.energy(xp) - net.energy(xm)) / (2 * step)
-    return g
-
-
 @pytest.mark.parametrize("build", [lambda: sphere_network(kv=2e4), sheet_network], ids=["sphere", "sheet"])
 def test_forces_are_minus_energy_gradient(build):
     net = build()
@@ -54,7 +43,7 @@ def test_forces_are_minus_energy_gradient(build):
     f = np.zeros_like(x)
     e = net.forces(x, f)
     assert e > 0.0
-    g = fd_gradient(net, x, 1e-6 * length)
+    g = fd_gradient(net.energy, x, 1e-6 * length)
     rel = np.linalg.norm(f + g) / np.linalg.norm(g)
     assert rel < 1e-6, f"spring forces differ from -dE/dx by {rel:.2e} (relative)"
 

@@ -13,6 +13,7 @@ from solver.electrophysiology.meshes import EllipsoidLV, slab_tets
 from solver.electrophysiology.tension import active_nodal_forces
 from solver.errors import InputError, SolverDiverged
 from solver.structure import MyocardiumMaterial, TetSolid, boundary_faces, cavity_volume
+from tests.solver.structure.fd import fd_gradient
 
 MAT = MyocardiumMaterial()
 L = (4.0, 2.0, 2.0)  # mm
@@ -46,18 +47,6 @@ def diag_pk1(lam, fibre_axis: int, Ta_kPa: float = 0.0) -> np.ndarray:
     return P
 
 
-def fd_gradient(s: TetSolid, x: np.ndarray, step: float) -> np.ndarray:
-    g = np.zeros_like(x)
-    for i in range(x.shape[0]):
-        for k in range(3):
-            xp = x.copy()
-            xp[i, k] += step
-            xm = x.copy()
-            xm[i, k] -= step
-            g[i, k] = (s.energy(xp) - s.energy(xm)) / (2 * step)
-    return g
-
-
 @pytest.mark.parametrize("volumetric", ["nodal", "element"])
 def test_forces_are_minus_energy_gradient(volumetric):
     rng = np.random.default_rng(3)
@@ -71,7 +60,7 @@ def test_forces_are_minus_energy_gradient(volumetric):
     f = np.zeros_like(x)
     e = s.forces(x, f)
     assert e > 0.0
-    g = fd_gradient(s, x, 1e-6 * h)
+    g = fd_gradient(s.energy, x, 1e-6 * h)
     rel = np.linalg.norm(f + g) / np.linalg.norm(g)
     assert rel < 1e-6, f"forces differ from -dE/dx by {rel:.2e}"  # measured 3.4e-10 (nodal), 3.0e-10
 
