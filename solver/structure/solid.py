@@ -31,13 +31,18 @@ moduli and T_a in kPa (converted to Pa), density kg/m^3, damping 1/s (mass-propo
 ``F = -damping m v``). :meth:`TetSolid.from_mesh` converts a mm :class:`SimplexMesh`.
 
 Time stepping: velocity Verlet sub-cycled inside ``advance(dt)`` at ``safety * 2 / sqrt(lambda)``,
-``lambda`` an element-by-element upper bound of ``lam_max(M^-1 K)`` at the current positions and
-tension (:func:`solver.structure.solid_kernels.solid_forces`, in the forces' pass); the undamped
-scheme is stable for ``dt < 2 / omega_max``, so ``safety <= 1`` is stable. On a 1 mm Kuhn slab at
-rest the true limit is 1.87x the bound's (nodal pressures; 1.53x per element), and the explicit
-scheme is stable at 0.95x the true limit and diverges at 1.05x
-(``tests/solver/structure/test_solid.py``). Scale: ``dt ~ h / sqrt((kappa + 4/3 mu) / rho)``, ~25 us
-at h = 1 mm and kappa = 1 MPa.
+``lambda`` an upper bound of ``lam_max(M^-1 K)`` at the current positions and tension: element by
+element (:func:`solver.structure.solid_kernels.solid_forces`, in the forces' pass) plus, with nodal
+pressures, a node-operator bound of the dominant dilatational term
+(:func:`~solver.structure.solid_kernels.nodal_volume_bound`: Collatz-Wielandt, a guaranteed bound at
+every call, tightened by a few power steps warm started from the last call, so it shrinks a little
+over the first calls); the undamped scheme is stable for ``dt < 2 / omega_max``, so ``safety <= 1``
+is stable. On a 1 mm Kuhn slab at rest the true limit is 1.37x the bound's (1.87x with the
+element-by-element dilatational bound; 1.53x with per-element pressures), on the LV wall of
+``left_heart(spacing_mm=2.5)`` 1.62x at rest and 1.91x at T_a = 20 kPa (3.76x, 3.88x before: 19 -> 10
+substeps per 250 us fluid step under 20 kPa); the explicit scheme is stable at 0.95x the true limit
+and diverges at 1.05x (``tests/solver/structure/test_solid.py``). Scale: ``dt ~ h / sqrt((kappa +
+4/3 mu) / rho)``, ~25 us at h = 1 mm and kappa = 1 MPa.
 
 Limits: explicit only (no implicit integrator yet). Without blood pressure a Nash-Panfilov beat
 (T_a up to ~41 kPa) on :class:`~solver.electrophysiology.meshes.EllipsoidLV` with only the base
@@ -62,6 +67,9 @@ if TYPE_CHECKING:
 
 #: volumetric penalty per node (averaged nodal pressure) or per element
 VOLUMETRIC = ("nodal", "element")
+#: Collatz-Wielandt steps of the nodal volume bound per evaluation (each one a guaranteed bound; warm
+#: started from the last evaluation's vector)
+BOUND_ITERATIONS = 4
 
 
 @dataclass(frozen=True)
@@ -215,6 +223,17 @@ class TetSolid:
         self._nodal = 1 if volumetric == "nodal" else 0
         self._vn0 = mass / rho  # nodal reference volumes (a quarter of each tet)
         self._pn = np.zeros(n)
+        # node pairs (n, k in the patch of n) of the nodal volume bound, its work arrays and warm start
+        keys = (t[:, :, None] * n + t[:, None, :]).reshape(-1)
+        uk, inv = np.unique(keys, return_inverse=True)
+        self._pidx = np.ascontiguousarray(inv.reshape(m, 4, 4), dtype=np.int64)
+        self._pown = np.ascontiguousarray(uk // n)
+        self._pk = np.ascontiguousarray(uk % n)
+        self._pb = np.zeros((len(uk), 3))
+        self._pnb = np.zeros(len(uk))
+        self._pu = np.ones(n)
+        self._pt = np.zeros(n)
+        self._pgu = np.zeros(n)
         self.clamped = np.zeros(n, dtype=bool) if clamped is None else np.asarray(clamped, dtype=bool).copy()
         if self.clamped.shape != (n,):
             raise InputError("clamped must be one boolean per node.", field="clamped")
@@ -265,9 +284,16 @@ class TetSolid:
         return self._ta
 
     def _eval(self, x: np.ndarray, out: np.ndarray, passive: int, ta: np.ndarray, want_bound: int) -> float:
-        return float(SK.solid_forces(x, self.tets, self._grads, self.volume0_m3, self._gamma, self.fibres,
-                                     self._p, self.material.density_kg_per_m3, passive, ta, self._nodal,
-                                     self._vn0, self._pn, self._cofs, self._bw, want_bound, out, self._stats))
+        energy = float(SK.solid_forces(x, self.tets, self._grads, self.volume0_m3, self._gamma, self.fibres,
+                                       self._p, self.material.density_kg_per_m3, passive, ta, self._nodal,
+                                       self._vn0, self._pn, self._cofs, self._bw, want_bound, out,
+                                       self._stats))
+        if want_bound and passive and self._nodal:
+            self._stats[2] += SK.nodal_volume_bound(
+                self.tets, self._grads, self.volume0_m3, self._vn0, self._cofs, self._pidx, self._pown,
+                self._pk, self._p[4], self.material.density_kg_per_m3, BOUND_ITERATIONS, self._pb,
+                self._pnb, self._pu, self._pt, self._pgu)
+        return energy
 
     def forces(self, x: np.ndarray, out: np.ndarray) -> float:
         """Passive internal forces ``-dE/dx`` (N, 3), N, into ``out``; returns the elastic energy E (J)."""
@@ -290,7 +316,8 @@ class TetSolid:
     # ---- time integration ---------------------------------------------------------------------
     def stable_time_step(self, safety: float = 0.8, Ta_kPa: float | np.ndarray | None = None) -> float:
         """``safety * 2 / sqrt(lambda)``, lambda an upper bound of max eig(M^-1 K) at the current x and
-        tension (kPa)."""
+        tension (kPa); with nodal pressures each call also advances the warm start of the volume bound
+        (a bound at every call, slightly tighter on repeated calls)."""
         self._eval(self.x, np.empty_like(self.x), 1, self._tension_Pa(Ta_kPa), 1)
         return self._time_step(safety)
 

@@ -29,12 +29,26 @@ per node, so ``M = sum M_e``; then ``lam_max(M^-1 K) <= max_e lam_e``)::
 (``s^2 >= lam_max(F^T F)`` and ``lam_max(S)`` bounded by Gershgorin's rows, ``gamma_e =
 lam_max(sum_a g_a g_a^T)``): the geometric stiffness, the material tangent of the Fung part, the
 curvature of ``J`` (``|d^2 J| <= 2 s``) times the pressure and the derivative of the active stress,
-each bounded in the Frobenius norm of ``dF``; the dilatational term ``kappa (cof F : dF)^2`` exactly
-by Cauchy-Schwarz over the nodes (for nodal pressures too: the nodal average only lowers it).
+each bounded in the Frobenius norm of ``dF``; with per-element pressures the dilatational term
+``kappa (cof F : dF)^2`` exactly by Cauchy-Schwarz over the nodes (``kappa sum_a |cof(F) g_a|^2``).
+
+With nodal pressures the dilatational stiffness ``K_J = kappa sum_n V0_n b_n b_n^T`` (``b_n = dJ_n/dx``,
+``b_nk = sum_{e ni n,k} V0_e / (4 V0_n) cof(F_e) g_ek``) couples the elements through the nodes, and its
+own bound replaces the element term (``lam_max(M^-1 (K_J + K_rest)) <= lam_max(M^-1 K_J) + max_e
+lam_e``, both operators symmetric in the M inner product; :func:`nodal_volume_bound`, called after the
+forces pass with its ``cofs``): ``lam_max(M^-1 K_J)`` is that of the n x n node operator
+``G_nm = kappa sqrt(V0_n V0_m) sum_k b_nk . b_mk / (rho V0_k)``, and ``|G| <= G^ = kappa sqrt(V0_n V0_m)
+sum_k |b_nk| |b_mk| / (rho V0_k)`` entrywise, so by Perron-Frobenius and Collatz-Wielandt
+``lam_max(G) <= rho(G^) <= max_n (G^ u)_n / u_n`` for ANY positive u: a guaranteed bound at every
+step, which a few power steps ``u <- G^ u`` (warm started from the last call) tighten towards
+``rho(G^)``. Measured true limit / bound of the step (``2 / sqrt(lam)``): 1 mm Kuhn slab at rest
+1.37 (1.87 with the element term), at T_a = 40 kPa 1.49 (1.96); LV wall of ``left_heart(spacing_mm=
+2.5)`` (47k tets, base clamped) at rest 1.62 (3.76), at T_a = 20 kPa 1.91 (3.88).
 
 Serial loops (element forces scatter into nodes); no allocation inside the loops. Cost on one core
 of the shared 2-core machine (min of 5): ~0.1-0.15 us per tet and force evaluation (9.6k-tet slab
-1.1 ms, 12.3k-tet LV shell 1.8 ms); the forces + bound pass ~1.5x that.
+1.1 ms, 12.3k-tet LV shell 1.8 ms); the forces + bound pass ~2x that, plus ~1x for the nodal
+volume bound (4 Collatz-Wielandt steps; 47k tets: ~5 ms next to ~5 ms per force evaluation).
 """
 
 from __future__ import annotations
@@ -173,11 +187,12 @@ def solid_forces(x, tets, grads, vol0, gamma, fib, p, density, passive, Ta, noda
                 bw[e, 1] = math.sqrt(s2)
                 bw[e, 0] = smax + s2 * ce * (dmax + 2.0 * dd) + 2.0 * abs(pv) * bw[e, 1]  # pv = 0: nodal
                 vt = 0.0
-                for a in range(4):
-                    g0, g1, g2 = grads[e, a, 0], grads[e, a, 1], grads[e, a, 2]
-                    for i in range(3):
-                        t = cof[i, 0] * g0 + cof[i, 1] * g1 + cof[i, 2] * g2
-                        vt += t * t
+                if not do_nodal:  # nodal: the dilatational term is bounded by nodal_volume_bound
+                    for a in range(4):
+                        g0, g1, g2 = grads[e, a, 0], grads[e, a, 1], grads[e, a, 2]
+                        for i in range(3):
+                            t = cof[i, 0] * g0 + cof[i, 1] * g1 + cof[i, 2] * g2
+                            vt += t * t
                 bw[e, 2] = vt
         if active and Ta[e] != 0.0:
             w0 = F[0, 0] * fb[0] + F[0, 1] * fb[1] + F[0, 2] * fb[2]
@@ -259,3 +274,58 @@ def verlet_substeps(x, v, f, f_ext, inv_mass, damping, dt, nsub, tets, grads, vo
         if not (math.isfinite(energy) and stats[0] > 0.0):
             return s + 1
     return nsub
+
+
+@njit(cache=True)
+def nodal_volume_bound(tets, grads, vol0, vn0, cofs, pidx, pown, pk, kappa, density, iters, b, nb, u, t, gu):
+    """Upper bound (1/s^2) of ``lam_max(M^-1 K_J)``, ``K_J = kappa sum_n V0_n b_n b_n^T`` the
+    dilatational stiffness of the nodal volume penalty (``b_n = dJ_n/dx``, from ``cofs`` of the last
+    forces pass), by Collatz-Wielandt on the node-by-node operator (module docstring).
+
+    Pairs ``p`` = (node ``pown[p]``, node ``pk[p]`` of its patch), ``pidx[e, a, c]`` the pair of element
+    e's local nodes (a, c). ``u`` (n,) positive, the warm start (updated, normalised to max 1); ``iters``
+    >= 1 Collatz-Wielandt steps, the smallest of their bounds returned. Work arrays ``b`` (P, 3),
+    ``nb`` (P,), ``t``, ``gu`` (n,)."""
+    b[:] = 0.0
+    for e in range(tets.shape[0]):
+        cof = cofs[e]
+        for c in range(4):
+            g0, g1, g2 = grads[e, c, 0], grads[e, c, 1], grads[e, c, 2]
+            t0 = cof[0, 0] * g0 + cof[0, 1] * g1 + cof[0, 2] * g2
+            t1 = cof[1, 0] * g0 + cof[1, 1] * g1 + cof[1, 2] * g2
+            t2 = cof[2, 0] * g0 + cof[2, 1] * g1 + cof[2, 2] * g2
+            for a in range(4):
+                w = 0.25 * vol0[e] / vn0[tets[e, a]]
+                q = pidx[e, a, c]
+                b[q, 0] += w * t0
+                b[q, 1] += w * t1
+                b[q, 2] += w * t2
+    for q in range(b.shape[0]):
+        nb[q] = math.sqrt(b[q, 0] * b[q, 0] + b[q, 1] * b[q, 1] + b[q, 2] * b[q, 2])
+    n = u.shape[0]
+    c0 = kappa / density
+    best = np.inf
+    for _ in range(iters):
+        t[:] = 0.0
+        for q in range(nb.shape[0]):
+            i = pown[q]
+            t[pk[q]] += nb[q] * math.sqrt(vn0[i]) * u[i]
+        gu[:] = 0.0
+        for q in range(nb.shape[0]):
+            k = pk[q]
+            gu[pown[q]] += nb[q] * t[k] / vn0[k]
+        r = 0.0
+        gmax = 0.0
+        for i in range(n):
+            g = c0 * math.sqrt(vn0[i]) * gu[i]
+            r = max(r, g / u[i])
+            gu[i] = g
+            gmax = max(gmax, g)
+        if not math.isfinite(gmax):
+            return np.nan
+        best = min(best, r)
+        if gmax <= 0.0:
+            break
+        for i in range(n):
+            u[i] = max(gu[i] / gmax, 1e-6)
+    return best

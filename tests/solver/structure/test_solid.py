@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 from scipy.optimize import brentq, fsolve
+from scipy.sparse.linalg import LinearOperator, eigsh
 
 from solver.electrophysiology.meshes import EllipsoidLV, slab_tets
 from solver.electrophysiology.tension import active_nodal_forces
@@ -246,12 +247,14 @@ def true_lambda_max(s: TetSolid, Ta: float | None = None) -> float:
 def test_stability_bound_and_limit():
     s = slab()
     lam_true = true_lambda_max(s)
-    dt_bound = s.stable_time_step(1.0)  # 2 / sqrt(lambda_bound)
+    for _ in range(3):  # the nodal volume bound tightens over the first calls (warm start): 1.374 -> 1.368
+        dt_bound = s.stable_time_step(1.0)  # 2 / sqrt(lambda_bound)
     ratio = (2.0 / math.sqrt(lam_true)) / dt_bound
-    assert 1.0 <= ratio < 2.2  # measured 1.87: the bound is safe and not far off
+    # measured 1.37 (1.87 with the dilatational term bounded element by element)
+    assert 1.0 <= ratio < 1.5
     lam_a = true_lambda_max(s, Ta=40.0)
     ratio_a = (2.0 / math.sqrt(lam_a)) / s.stable_time_step(1.0, Ta_kPa=40.0)
-    assert 1.0 <= ratio_a < 2.5  # measured 1.96 at T_a = 40 kPa
+    assert 1.0 <= ratio_a < 1.65  # measured 1.49 at T_a = 40 kPa (was 1.96)
 
     rng = np.random.default_rng(7)
     x0 = s.x + 2e-6 * rng.standard_normal(s.x.shape)
@@ -266,7 +269,7 @@ def test_stability_bound_and_limit():
             n = s.advance(100 * s.stable_time_step(safety) * (1 - 1e-9), safety=safety)
             assert n >= 100  # the limit is recomputed at the current positions: a few more at times
             emax = max(emax, s.energy_J + s.kinetic_energy())
-        assert emax < 1.5 * e0  # measured 0.97 e0 (safety 1), 0.96 e0 (0.95x the true limit)
+        assert emax < 1.5 * e0  # measured 0.96 e0 (safety 1), 0.92 e0 (0.95x the true limit)
 
     # 1.05x and 1.5x the true limit: the highest mode grows 1.9x and 6.9x per substep -> a clean
     # SolverDiverged (an inverted tet) within a few substeps
@@ -277,7 +280,50 @@ def test_stability_bound_and_limit():
         with pytest.raises(SolverDiverged) as info:
             s2.advance(200 * s2.stable_time_step(safety), safety=safety)
         assert info.value.cause in ("inverted", "nan")
-        assert s2.substeps_taken < most  # measured 16 (1.05x), 4 (1.5x)
+        assert s2.substeps_taken < most  # measured 15 (1.05x), 4 (1.5x)
+
+
+def sym_lambda_max(s: TetSolid, x: np.ndarray) -> float:
+    """Largest eigenvalue of M^-1 K (passive) at x by eigsh on the matrix-free M^-1/2 K M^-1/2, K v by
+    central differences of the forces."""
+    mi = np.repeat(1.0 / np.sqrt(s.mass_kg), 3)
+    fp, fm = np.zeros_like(x), np.zeros_like(x)
+
+    def mv(w):
+        d = (np.asarray(w).ravel() * mi).reshape(-1, 3)
+        h = 1e-9 / np.abs(d).max()
+        s.forces(x + h * d, fp)
+        s.forces(x - h * d, fm)
+        return -(fp - fm).ravel() * mi / (2.0 * h)
+
+    n3 = 3 * s.n_nodes
+    op = LinearOperator((n3, n3), matvec=mv, dtype=np.float64)
+    return float(eigsh(op, k=1, which="LA", tol=1e-8, v0=np.ones(n3))[0][0])
+
+
+@pytest.mark.parametrize("case", ["slab", "deformed", "lv"])
+def test_stability_bound_exceeds_largest_eigenvalue(case):
+    """The bound (nodal volume term by Collatz-Wielandt, each step a bound) stays above lam_max(M^-1 K)
+    at rest and deformed, from the first evaluation (no warm start) on, and is not far above it."""
+    rng = np.random.default_rng(8)
+    if case == "lv":
+        s = TetSolid.from_mesh(EllipsoidLV().tet_mesh(8.0))
+        x = s.x.copy()
+    else:
+        mesh = slab_tets((3.0, 2.0, 1.5), 0.5)
+        s = TetSolid(mesh.points * 1e-3, mesh.cells, rng.standard_normal((mesh.cells.shape[0], 3)))
+        x = s.x.copy()
+        if case == "deformed":  # Green strains of 10-20 %, nodes perturbed by 5 % of the spacing
+            A = np.array([[1.15, 0.1, 0.0], [0.0, 0.92, 0.05], [0.05, 0.0, 0.95]])
+            x = s.x @ A.T + 2.5e-5 * rng.standard_normal(s.x.shape)
+    lam = sym_lambda_max(s, x)
+    s.set_positions(x)
+    bounds = [4.0 / s.stable_time_step(1.0) ** 2 for _ in range(4)]
+    # measured bound / lam_max, first -> fourth call: slab 1.95 -> 1.88, deformed 2.97 -> 2.90, LV shell
+    # 2.39 -> 2.34 (the element-by-element bound of the dilatational term: 3.90, 6.56, 27.9)
+    assert all(b > lam for b in bounds)
+    assert bounds[-1] <= bounds[0] * (1 + 1e-12)
+    assert bounds[-1] < {"slab": 2.2, "deformed": 3.4, "lv": 2.7}[case] * lam
 
 
 def test_lv_shell_ejects_under_uniform_tension():
