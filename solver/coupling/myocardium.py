@@ -25,11 +25,17 @@ w = 0.5 makes the dense wall smooth, but at the physiological density w = 0.3 on
 slow, growing pressure oscillation from ~25 ms) and w = 0.15 is unstable again.
 
 :meth:`MyocardiumCoupling.step` is the strongly coupled alternative (drive the fluid with it instead
-of attaching the hook): per fluid step, fixed-point iterations on the wetted nodes' loads with
-Aitken's dynamic relaxation, the fluid and the solid restarted from copies of their states each
-iteration. At the physiological density, same scene, 24^3: 8-10 iterations per step to a relative
-load residual of 1e-3, smooth pressure and volume over a 30 ms ramp; each iteration costs a fluid
-and a solid step (the solid, 5994 tets sub-cycled 35 times, is most of it at this size).
+of attaching the hook): per fluid step, iterations on the wetted nodes' loads, the fluid and the
+solid restarted from copies of their states each iteration, accelerated by interface quasi-Newton
+IQN-ILS (default; the least-squares inverse Jacobian from this and the last ``iqn_reuse`` = 8
+steps' iterates) or by Aitken's dynamic relaxation (``coupling_method="aitken"``). At the
+physiological density, same scene, 24^3, 30 ms ramp, relative load residual 1e-3: Aitken 9.5
+iterations per step (max 10), IQN-ILS 5.8 (max 9, the first step, without past columns; 8.5 with
+``iqn_reuse=0``); the two runs' volumes agree to 5e-5 of the volume (2e-4 of the 22.8 mL ejected)
+and their mean pressures to 2.2 Pa (0.08 % of the peak); off a run converged to 1e-5 (IQN-ILS 9.2
+iterations a step, Aitken 17.5), Aitken's volumes by 5e-3 mL and 1.6 Pa, IQN-ILS's by 2e-4 mL and
+0.9 Pa. Each iteration costs a fluid and a solid step (the solid, 5994 tets sub-cycled 35 times, is
+most of it at this size); IQN-ILS's own least squares add ~2 ms an iteration (521 wetted nodes).
 
 Conventions. The body's faces are oriented with normals out of the blood (into the tissue), like
 ``left_heart``'s surfaces (the constructor flips faces given the other way, deciding from the tet
@@ -63,6 +69,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 import scipy.sparse as sp
+from scipy.linalg import solve_triangular
 
 from solver.errors import InputError, SolverDiverged
 from solver.fluid import FluidSolver
@@ -312,6 +319,9 @@ class MyocardiumCoupling:
     relaxation : weight w of the new loads, ``F = w F_new + (1 - w) F_prev`` (module docstring); 1 =
         plain explicit.
     max_speed_m_per_s : a node speed above this raises :class:`SolverDiverged` (cause ``"speed"``).
+    coupling_method : :meth:`step`'s iterations, ``"iqn-ils"`` (interface quasi-Newton) or ``"aitken"``.
+    iqn_reuse, iqn_filter : IQN-ILS's past steps whose columns it reuses, and its QR filter (a column
+        whose part orthogonal to the newer ones is below this fraction of its norm is dropped).
 
     Register with :meth:`attach` (after ``ib.attach``; explicit), or call :meth:`step` for each
     fluid step instead (strongly coupled); ``history`` holds a
@@ -324,7 +334,8 @@ class MyocardiumCoupling:
                  active_tension: ActiveTension | None = None, probe_cells: float = 1.5,
                  reference_point_m: Sequence[float] | None = None, p_ref_Pa: float = 0.0,
                  safety: float = 0.8, max_substeps: int = 100000, relaxation: float = 1.0,
-                 max_speed_m_per_s: float = 10.0, extrapolate: bool = True):
+                 max_speed_m_per_s: float = 10.0, extrapolate: bool = True,
+                 coupling_method: str = "iqn-ils", iqn_reuse: int = 8, iqn_filter: float = 1e-2):
         bodies = ib.markers.bodies
         matches = [k for k, b in enumerate(bodies) if b is body]
         if not matches:
@@ -335,6 +346,12 @@ class MyocardiumCoupling:
             raise InputError("relaxation must be in (0, 1].", field="relaxation")
         if not max_speed_m_per_s > 0.0:
             raise InputError("max_speed_m_per_s must be > 0.", field="max_speed_m_per_s")
+        if coupling_method not in ("aitken", "iqn-ils"):
+            raise InputError('coupling_method must be "aitken" or "iqn-ils".', field="coupling_method")
+        if not (isinstance(iqn_reuse, int) and iqn_reuse >= 0):
+            raise InputError("iqn_reuse must be an integer >= 0.", field="iqn_reuse")
+        if not (math.isfinite(iqn_filter) and 0.0 < iqn_filter < 1.0):
+            raise InputError("iqn_filter must be in (0, 1).", field="iqn_filter")
         if reference_point_m is not None and len(reference_point_m) != 3:
             raise InputError("reference_point_m needs three coordinates.", field="reference_point_m")
         self.fluid = fluid
@@ -350,6 +367,11 @@ class MyocardiumCoupling:
         self.max_substeps = int(max_substeps)
         self.max_speed_m_per_s = float(max_speed_m_per_s)
         self.relaxation = float(relaxation)
+        self.coupling_method = coupling_method
+        self.iqn_reuse = iqn_reuse
+        self.iqn_filter = float(iqn_filter)
+        #: IQN-ILS: (V, W) column lists (residual and load differences, newest first) of past steps
+        self._iqn_past: list[tuple[list[np.ndarray], list[np.ndarray]]] = []
         self.loads = LoadEvaluator(fluid.box, body.n_markers, probe_cells, (body.blood_side,), extrapolate)
         n = self.solid.n_nodes
         self.node_forces_N = np.zeros((n, 3))
@@ -436,15 +458,23 @@ class MyocardiumCoupling:
 
     def step(self, dt_s: float, tolerance: float = 1e-3, max_iterations: int = 30,
              omega0: float = 0.3) -> int:
-        """One strongly coupled step of ``dt_s`` (do not :meth:`attach` for this): fixed-point
-        iterations on the wetted nodes' loads with Aitken's dynamic relaxation (Kuettler & Wall 2008)::
+        """One strongly coupled step of ``dt_s`` (do not :meth:`attach` for this): iterations on the
+        wetted nodes' loads, by ``coupling_method``::
 
             F~_0 = the last step's loads
             repeat: solid from t_n with F~_k (and T_a(t_n + dt/2)) -> x, v at t_n+1
-                    fluid from t_n with the IB at x, v                -> loads F(F~_k)
-                    R_k = F - F~_k;  stop when |R_k| < tolerance |F|
-                    w_k = -w_k-1 (R_k-1 . (R_k - R_k-1)) / |R_k - R_k-1|^2   (w_0 = omega0, clipped
-                    to [0.02, 1]);  F~_k+1 = F~_k + w_k R_k
+                    fluid from t_n with the IB at x, v                -> loads H_k = F(F~_k)
+                    R_k = H_k - F~_k;  stop when |R_k| < tolerance |H_k|
+                    F~_k+1 = the update below
+
+        ``"aitken"``: Aitken's dynamic relaxation (Kuettler & Wall 2008), ``F~_k+1 = F~_k + w_k R_k``
+        with ``w_k = -w_k-1 (R_k-1 . (R_k - R_k-1)) / |R_k - R_k-1|^2`` (w_0 = omega0, clipped to
+        [0.02, 1]). ``"iqn-ils"``: interface quasi-Newton with an inverse Jacobian from least squares
+        (Degroote, Bathe & Vierendeels 2009): the columns of V and W are the differences of successive
+        residuals and of successive loads H of this step (and of the last ``iqn_reuse`` steps), newest
+        first, filtered by a QR (Gram-Schmidt) pass that drops a column whose part orthogonal to the
+        newer ones is below ``iqn_filter`` of its norm; ``c = argmin |V c + R_k|``, ``F~_k+1 = H_k + W c``
+        (``F~_k + omega0 R_k`` while there are no columns).
 
         Both states are restored from copies before each iteration after the first (the fluid's
         velocity, pressure, time and step count; the solid's positions, velocities and time), so the
@@ -467,6 +497,43 @@ class MyocardiumCoupling:
         finally:
             numba.set_num_threads(previous)
 
+    def _iqn_update(self, V: list[np.ndarray], W: list[np.ndarray], r: np.ndarray,
+                    h: np.ndarray) -> np.ndarray | None:
+        """IQN-ILS: ``H + W c`` with ``c = argmin |V c + r|`` over the QR-filtered columns (this step's
+        ``V``, ``W`` then the past steps', newest first); None without columns."""
+        Vs, Ws = list(V), list(W)
+        for pv, pw in self._iqn_past:
+            Vs += pv
+            Ws += pw
+        q: list[np.ndarray] = []
+        rcols: list[list[float]] = []
+        keep: list[int] = []
+        for j, v in enumerate(Vs):  # modified Gram-Schmidt, newest first: drop near-dependent columns
+            nv = float(np.linalg.norm(v))
+            if not nv > 0.0:
+                continue
+            u = v.copy()
+            coef = []
+            for qi in q:
+                c_i = float(qi @ u)
+                u -= c_i * qi
+                coef.append(c_i)
+            nu = float(np.linalg.norm(u))
+            if nu < self.iqn_filter * nv:
+                continue
+            q.append(u / nu)
+            rcols.append(coef + [nu])
+            keep.append(j)
+        if not keep:
+            return None
+        k = len(keep)
+        Rm = np.zeros((k, k))
+        for j, col in enumerate(rcols):
+            Rm[:j + 1, j] = col
+        c = solve_triangular(Rm, -(np.stack(q) @ r))  # V_k = Q R: c = argmin |V_k c + r|
+        Wk = np.stack([Ws[j] for j in keep], axis=1)
+        return h + Wk @ c
+
     def _step(self, dt_s: float, tolerance: float, max_iterations: int, omega0: float) -> int:
         fl, sol = self.fluid, self.solid
         if self._saved is None:
@@ -478,8 +545,13 @@ class MyocardiumCoupling:
         x0, v0, t_s, n_s = sol.x.copy(), sol.v.copy(), sol.time_s, sol.substeps_taken
         ta = self._tension(t_f + 0.5 * dt_s)
         Ft = self.applied_forces_N  # the last step's converged loads (zero at the start)
+        iqn = self.coupling_method == "iqn-ils"
+        wet = self.body.solid_nodes
         omega = float(omega0)
         R_prev: np.ndarray | None = None
+        H_prev: np.ndarray | None = None
+        V: list[np.ndarray] = []
+        W: list[np.ndarray] = []
         hooks = fl._post_steps
         fl._post_steps = []
         res = math.inf
@@ -500,6 +572,19 @@ class MyocardiumCoupling:
                 self.timings_s["solid"] += t1 - t0
                 self.timings_s["fluid"] += t2 - t1
                 self.timings_s["loads"] += time.perf_counter() - t2
+                if iqn:
+                    H = self.node_forces_N[wet].reshape(-1)
+                    R = H - Ft[wet].reshape(-1)
+                    if R_prev is not None and H_prev is not None:
+                        V.insert(0, R - R_prev)
+                        W.insert(0, H - H_prev)
+                    R_prev, H_prev = R, H
+                    res = float(np.linalg.norm(R)) / max(float(np.linalg.norm(H)), 1e-300)
+                    if res < tolerance:
+                        break
+                    new = self._iqn_update(V, W, R, H)
+                    Ft[wet] = (Ft[wet] + omega * R.reshape(-1, 3)) if new is None else new.reshape(-1, 3)
+                    continue
                 R = self.node_forces_N - Ft
                 res = float(np.linalg.norm(R)) / max(float(np.linalg.norm(self.node_forces_N)), 1e-300)
                 if res < tolerance:
@@ -520,6 +605,9 @@ class MyocardiumCoupling:
                                      time_s=fl.time_s, cause="coupling")
         finally:
             fl._post_steps = hooks
+        if iqn and self.iqn_reuse > 0 and V:  # keep this step's columns for the next ones
+            self._iqn_past.insert(0, (V, W))
+            del self._iqn_past[self.iqn_reuse:]
         np.copyto(Ft, self.node_forces_N)  # the next step's first guess
         power = float(np.einsum("ij,ij->", self.node_forces_N, v0))  # at the step's start velocities
         self._record(n_f, fl.time_s, mean_p, power, subs, it + 1, res)

@@ -7,7 +7,8 @@ stable only while the blood's added mass on the wall is below the wall's own: at
 tissue density (1050 kg/m^3) the lagged loads blow up in a few steps (``test_physiological_density_
 diverges_cleanly``; at rest the round-off grows x4.5 a step), so the other tests use a wall ten times
 as dense (a stand-in for a stabilised coupling; the mechanism, loads, flux and records are what they
-check), its loads relaxed by 0.5 during the contraction.
+check), its loads relaxed by 0.5 during the contraction. The strongly coupled step (``MyocardiumCoupling.
+step``, IQN-ILS or Aitken iterations) runs at the physiological density.
 """
 
 from __future__ import annotations
@@ -174,25 +175,57 @@ def test_physiological_density_diverges_cleanly(heart):
     assert all(np.isfinite(r.cavity_volume_m3) for r in cp.history)
 
 
-def test_strong_coupling_runs_at_the_physiological_density(heart):
-    # where the explicit coupling diverges (the test above), Aitken-relaxed iterations converge:
-    # measured 8-10 iterations per step to 1e-3 at 24^3 over 30 steps, the pressure rising smoothly to
-    # 2.7 kPa, 22.8 mL ejected in 30 ms, disk flux / -dV/dt 0.86 (here the first 8 steps)
-    fluid, solid, body, cp = scene(heart, density=1050.0, ta=lambda t: 20.0 * min(t / 0.04, 1.0),
-                                   attach=False)
-    seen = []
-    fluid.add_post_step(lambda fl, step, t, dt: seen.append(step))
-    its = [cp.step(1e-3, tolerance=1e-3) for _ in range(8)]
+@pytest.fixture(scope="module")
+def strong(heart):
+    """The strongly coupled ramp at the physiological density, 8 fluid steps of 1 ms, by each
+    coupling method (IQN-ILS with its default 8 past steps' columns): (fluid, solid, coupling,
+    iterations, the other hook's steps)."""
+    runs = {}
+    for method in ("aitken", "iqn-ils"):
+        fluid, solid, body, cp = scene(heart, density=1050.0, ta=lambda t: 20.0 * min(t / 0.04, 1.0),
+                                       attach=False)
+        cp.coupling_method = method
+        seen: list[int] = []
+        fluid.add_post_step(lambda fl, step, t, dt, seen=seen: seen.append(step))
+        its = [cp.step(1e-3, tolerance=1e-3) for _ in range(8)]
+        runs[method] = (fluid, solid, cp, its, seen)
+    return runs
+
+
+@pytest.mark.parametrize("method", ["aitken", "iqn-ils"])
+def test_strong_coupling_runs_at_the_physiological_density(strong, method):
+    # where the explicit coupling diverges (the test above), the iterations converge: measured (Aitken)
+    # 8-10 iterations per step to 1e-3 at 24^3 over 30 steps, the pressure rising smoothly to 2.7 kPa,
+    # 22.8 mL ejected in 30 ms, disk flux / -dV/dt 0.86 (here the first 8 steps)
+    fluid, solid, cp, its, seen = strong[method]
     assert seen == list(range(8))  # other hooks once per step, after the converged iteration
     assert max(its) <= 15 and all(r.load_residual < 1e-3 for r in cp.history)
+    assert [r.iterations for r in cp.history] == its
     V = cp.series("cavity_volume_m3")
     assert np.all(np.diff(V) < 0.0)
     pm = cp.series("mean_pressure_Pa")
-    assert np.all(pm[1:] > 0.0) and np.all(np.diff(pm[2:]) > 0.0)  # measured 50 .. 1000 Pa
+    assert np.all(pm[1:] > 0.0) and np.all(np.diff(pm[2:]) > 0.0)  # measured 50 .. 900 Pa
     assert np.all(cp.series("fluid_power_W")[2:] < 0.0)
     assert fluid.step_count == 8 and abs(fluid.time_s - 8e-3) < 1e-12 and abs(solid.time_s - 8e-3) < 1e-12
     with pytest.raises(InputError):
         cp.attach() or cp.step(1e-3)  # step() drives the fluid: not with the hook as well
+
+
+def test_iqn_ils_needs_fewer_iterations_than_aitken_for_the_same_result(strong):
+    # same residual and test (relative load residual < 1e-3): measured over these 8 steps Aitken
+    # [8, 10, 8, 8, 8, 8, 8, 8], IQN-ILS [9, 8, 7, 7, 5, 5, 5, 5] (its first step has no past columns;
+    # over 30 steps 9.5 vs 5.8 a step, max 10 vs 9)
+    _, _, ca, ia, _ = strong["aitken"]
+    _, _, cq, iq, _ = strong["iqn-ils"]
+    assert sum(iq) <= 0.85 * sum(ia)  # measured 51 vs 66
+    assert max(iq[4:]) < min(ia[4:])  # once the past steps' columns are in: measured 5 vs 8
+    assert len(cq._iqn_past) == 8 and not ca._iqn_past  # one (V, W) set per step, the last 8 kept
+    # the converged results agree within the tolerance's effect: measured volume 1.7e-4 mL apart (2.1e-4
+    # of the 0.81 mL ejected), mean pressure 0.20 Pa (2.2e-4 of the 897 Pa at 8 ms)
+    Va, Vq = ca.series("cavity_volume_m3"), cq.series("cavity_volume_m3")
+    assert float(np.abs(Va - Vq).max()) < 1e-3 * (Vq[0] - Vq[-1])
+    pa, pq = ca.series("mean_pressure_Pa"), cq.series("mean_pressure_Pa")
+    assert float(np.abs(pa - pq).max()) < 1e-3 * float(np.abs(pq).max())
 
 
 def test_too_large_step_raises(heart):
@@ -213,3 +246,6 @@ def test_input_checks(heart):
         MyocardiumCoupling(fluid, cp.ib, body, relaxation=0.0)
     with pytest.raises(InputError):
         SolidSurfaceBody(solid, endocardial_faces(heart), refine=4)
+    for bad in ({"coupling_method": "newton"}, {"iqn_reuse": -1}, {"iqn_filter": 0.0}, {"iqn_filter": 1.0}):
+        with pytest.raises(InputError):
+            MyocardiumCoupling(fluid, cp.ib, body, **bad)
