@@ -258,6 +258,32 @@ def stiffness_bound(x, edges, l0, c, a, hinges, kb, inv_mass, work):
     return lam
 
 
+@njit(cache=True, inline="always")
+def verlet_kick_drift(x, v, f, f_ext, inv_mass, damping, dt):
+    """First half of a velocity-Verlet substep: half kick (damping trapezoidal) and drift; nodes with
+    ``inv_mass == 0`` keep v = 0 and do not move."""
+    h = 0.5 * dt
+    for i in range(x.shape[0]):
+        im = inv_mass[i]
+        for k in range(3):
+            vh = (v[i, k] * (1.0 - h * damping) + h * (f[i, k] + f_ext[i, k]) * im) if im > 0.0 else 0.0
+            v[i, k] = vh
+            x[i, k] += dt * vh
+
+
+@njit(cache=True, inline="always")
+def verlet_kick(v, f, f_ext, inv_mass, damping, dt):
+    """Second half kick of a velocity-Verlet substep with the forces ``f`` at the new positions."""
+    h = 0.5 * dt
+    for i in range(v.shape[0]):
+        im = inv_mass[i]
+        for k in range(3):
+            if im > 0.0:
+                v[i, k] = (v[i, k] + h * (f[i, k] + f_ext[i, k]) * im) / (1.0 + h * damping)
+            else:
+                v[i, k] = 0.0
+
+
 @njit(cache=True)
 def verlet_substeps(x, v, f, f_ext, inv_mass, damping, dt, nsub, edges, l0, c, a, hinges, theta0, kb,
                     faces, kv, v0):
@@ -269,27 +295,14 @@ def verlet_substeps(x, v, f, f_ext, inv_mass, damping, dt, nsub, edges, l0, c, a
     final positions. External forces are held constant over the substeps. Returns the final energy.
     Stable for ``dt < 2 / sqrt(lambda_max(M^-1 K))``; see :func:`stiffness_bound`.
     """
-    n = x.shape[0]
-    h = 0.5 * dt
     energy = 0.0
     cos0, sin0 = np.cos(theta0), np.sin(theta0)
     e2, e1, e3 = np.empty((0, 2)), np.empty(0), np.empty((0, 4, 3))
     for _ in range(nsub):
-        for i in range(n):
-            im = inv_mass[i]
-            for k in range(3):
-                vh = (v[i, k] * (1.0 - h * damping) + h * (f[i, k] + f_ext[i, k]) * im) if im > 0.0 else 0.0
-                v[i, k] = vh
-                x[i, k] += dt * vh
+        verlet_kick_drift(x, v, f, f_ext, inv_mass, damping, dt)
         energy, _kvc = elastic_state(x, edges, l0, c, a, hinges, cos0, sin0, kb, faces, kv, v0, f, e2,
                                      e2, e3, e1, e2, e2)
-        for i in range(n):
-            im = inv_mass[i]
-            for k in range(3):
-                if im > 0.0:
-                    v[i, k] = (v[i, k] + h * (f[i, k] + f_ext[i, k]) * im) / (1.0 + h * damping)
-                else:
-                    v[i, k] = 0.0
+        verlet_kick(v, f, f_ext, inv_mass, damping, dt)
     return energy
 
 

@@ -58,6 +58,8 @@ import math
 import numpy as np
 from numba import njit
 
+from solver.structure.kernels import verlet_kick, verlet_kick_drift
+
 
 @njit(cache=True, inline="always")
 def _sym3_max_eig(a00, a11, a22, a01, a02, a12):
@@ -252,25 +254,12 @@ def verlet_substeps(x, v, f, f_ext, inv_mass, damping, dt, nsub, tets, grads, vo
     or an element is inverted (``J <= 0``). Returns the number of substeps done; ``stats[0]`` = min J,
     ``stats[1]`` = the final passive energy.
     """
-    n = x.shape[0]
-    h = 0.5 * dt
     for s in range(nsub):
-        for i in range(n):
-            im = inv_mass[i]
-            for k in range(3):
-                vh = (v[i, k] * (1.0 - h * damping) + h * (f[i, k] + f_ext[i, k]) * im) if im > 0.0 else 0.0
-                v[i, k] = vh
-                x[i, k] += dt * vh
+        verlet_kick_drift(x, v, f, f_ext, inv_mass, damping, dt)
         energy = solid_forces(x, tets, grads, vol0, gamma, fib, p, density, 1, Ta, nodal, vn0, pn, cofs,
                               bw, 0, f, stats)
         stats[1] = energy
-        for i in range(n):
-            im = inv_mass[i]
-            for k in range(3):
-                if im > 0.0:
-                    v[i, k] = (v[i, k] + h * (f[i, k] + f_ext[i, k]) * im) / (1.0 + h * damping)
-                else:
-                    v[i, k] = 0.0
+        verlet_kick(v, f, f_ext, inv_mass, damping, dt)
         if not (math.isfinite(energy) and stats[0] > 0.0):
             return s + 1
     return nsub
