@@ -57,6 +57,7 @@ from solver.ib import DeformableBody, ImmersedBoundary, LoadEvaluator
 from solver.ib import kernels as IK
 from solver.ib.forcing import field_offset
 from solver.structure import SpringNetwork
+from solver.structure.kernels import surface_volume
 from solver.structure.mesh import enclosed_volume
 
 FSI_SCHEMES = ("explicit", "immersed_boundary")
@@ -74,12 +75,7 @@ class CouplingDiagnostics:
 @njit(cache=True)
 def add_volume_penalty(x, faces, kv, v_ref, out):
     """``out += -kV (V - V_ref) / V_ref dV/dx`` for the closed surface (x, faces); returns V."""
-    vol = 0.0
-    for f in range(faces.shape[0]):
-        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        vol += (x[a, 0] * (x[b, 1] * x[c, 2] - x[b, 2] * x[c, 1])
-                + x[a, 1] * (x[b, 2] * x[c, 0] - x[b, 0] * x[c, 2])
-                + x[a, 2] * (x[b, 0] * x[c, 1] - x[b, 1] * x[c, 0])) / 6.0
+    vol = surface_volume(x, faces)
     s = -kv * (vol - v_ref) / v_ref / 6.0
     for f in range(faces.shape[0]):
         i = (faces[f, 0], faces[f, 1], faces[f, 2])

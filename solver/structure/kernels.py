@@ -43,6 +43,19 @@ def edge_energy(eps, c, a):
     return 0.5 * c * eps * eps, c * eps, c
 
 
+@njit(cache=True, inline="always")
+def surface_volume(x, faces):
+    """Volume enclosed by the closed triangle surface (x, faces): the sum of the signed tetrahedra
+    ``x_p . (x_q x x_r) / 6`` (positive for outward-oriented faces)."""
+    vol = 0.0
+    for t in range(faces.shape[0]):
+        p, q, r = faces[t, 0], faces[t, 1], faces[t, 2]
+        vol += (x[p, 0] * (x[q, 1] * x[r, 2] - x[q, 2] * x[r, 1])
+                + x[p, 1] * (x[q, 2] * x[r, 0] - x[q, 0] * x[r, 2])
+                + x[p, 2] * (x[q, 0] * x[r, 1] - x[q, 1] * x[r, 0])) / 6.0
+    return vol
+
+
 @njit(cache=True)
 def network_forces(x, edges, l0, c, a, hinges, theta0, kb, faces, kv, v0, f):
     """Fill ``f`` (N, 3) with the internal forces -dE/dx at positions ``x``; return E (J).
@@ -132,12 +145,7 @@ def elastic_state(x, edges, l0, c, a, hinges, cos0, sin0, kb, faces, kv, v0, f, 
                 _add_block(diag, node, -1, 0.0, coef, g0, g1, g2)
     if kv <= 0.0:
         return energy, 0.0
-    vol = 0.0
-    for t in range(faces.shape[0]):
-        p, q, r = faces[t, 0], faces[t, 1], faces[t, 2]
-        vol += (x[p, 0] * (x[q, 1] * x[r, 2] - x[q, 2] * x[r, 1])
-                + x[p, 1] * (x[q, 2] * x[r, 0] - x[q, 0] * x[r, 2])
-                + x[p, 2] * (x[q, 0] * x[r, 1] - x[q, 1] * x[r, 0])) / 6.0
+    vol = surface_volume(x, faces)
     energy += 0.5 * kv * (vol - v0) ** 2 / v0
     s = -kv * (vol - v0) / v0 / 6.0
     if tangent:

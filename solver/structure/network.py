@@ -40,6 +40,17 @@ INTEGRATORS = {"verlet": (0.0, 0.0, 0.0, 0.0), "implicit": (0.0, 1.0, 0.0, 1.0),
 LINEAR_SOLVERS = ("cg", "factorised")
 
 
+def substep_count(dt: float, dt_stable: float, max_substeps: int, time_s: float, what: str) -> int:
+    """Explicit substeps for a step ``dt`` under the stable step ``dt_stable`` (1 if unbounded);
+    :class:`SolverDiverged` (cause "stiffness") naming ``what`` if more than ``max_substeps``."""
+    nsub = 1 if not math.isfinite(dt_stable) else max(1, math.ceil(dt / dt_stable))
+    if nsub > max_substeps:
+        raise SolverDiverged(f"{what} needs {nsub} substeps (stable step {dt_stable:.3g} s) for a step of "
+                             f"{dt:.3g} s at t = {time_s:.6g} s: too stiff or too strained.",
+                             time_s=time_s, cause="stiffness")
+    return nsub
+
+
 class SpringNetwork:
     """State and parameters of one deformable body.
 
@@ -231,12 +242,7 @@ class SpringNetwork:
         self._check_integrator()
         if self.integrator != "verlet":
             return self._advance_implicit(dt)
-        dt_stable = self.stable_time_step(safety)
-        nsub = 1 if not math.isfinite(dt_stable) else max(1, math.ceil(dt / dt_stable))
-        if nsub > max_substeps:
-            raise SolverDiverged(f"Structure needs {nsub} substeps (stable step {dt_stable:.3g} s) for a "
-                                 f"step of {dt:.3g} s at t = {self.time_s:.6g} s: too stiff or too strained.",
-                                 time_s=self.time_s, cause="stiffness")
+        nsub = substep_count(dt, self.stable_time_step(safety), max_substeps, self.time_s, "Structure")
         m = self.mesh
         self.energy_J = K.verlet_substeps(self.x, self.v, self.f, self.f_ext, self._inv_mass,
                                           self.damping_per_s, dt / nsub, nsub, m.edges, self._l0, self._c,

@@ -61,6 +61,7 @@ import numpy as np
 
 from solver.errors import InputError, SolverDiverged
 from solver.structure import solid_kernels as SK
+from solver.structure.network import substep_count
 
 if TYPE_CHECKING:
     from solver.electrophysiology.meshes import SimplexMesh
@@ -352,12 +353,7 @@ class TetSolid:
         # f at the current positions with this step's tension (T_a may have changed since the last
         # step), and the stability bound
         self._eval(self.x, self.f, 1, ta, 1)
-        dt_stable = self._time_step(safety)
-        nsub = 1 if not math.isfinite(dt_stable) else max(1, math.ceil(dt / dt_stable))
-        if nsub > max_substeps:
-            raise SolverDiverged(f"Myocardium needs {nsub} substeps (stable step {dt_stable:.3g} s) for a "
-                                 f"step of {dt:.3g} s at t = {self.time_s:.6g} s: too stiff or too strained.",
-                                 time_s=self.time_s, cause="stiffness")
+        nsub = substep_count(dt, self._time_step(safety), max_substeps, self.time_s, "Myocardium")
         done = SK.verlet_substeps(self.x, self.v, self.f, self.f_ext, self._inv_mass, self.damping_per_s,
                                   dt / nsub, nsub, self.tets, self._grads, self.volume0_m3, self._gamma,
                                   self.fibres, self._p, self.material.density_kg_per_m3, ta, self._nodal,
