@@ -31,11 +31,15 @@ IQN-ILS (default; the least-squares inverse Jacobian from this and the last ``iq
 steps' iterates) or by Aitken's dynamic relaxation (``coupling_method="aitken"``). At the
 physiological density, same scene, 24^3, 30 ms ramp, relative load residual 1e-3: Aitken 9.5
 iterations per step (max 10), IQN-ILS 5.8 (max 9, the first step, without past columns; 8.5 with
-``iqn_reuse=0``); the two runs' volumes agree to 5e-5 of the volume (2e-4 of the 22.8 mL ejected)
-and their mean pressures to 2.2 Pa (0.08 % of the peak); off a run converged to 1e-5 (IQN-ILS 9.2
-iterations a step, Aitken 17.5), Aitken's volumes by 5e-3 mL and 1.6 Pa, IQN-ILS's by 2e-4 mL and
-0.9 Pa. Each iteration costs a fluid and a solid step (the solid, 5994 tets sub-cycled 35 times, is
-most of it at this size); IQN-ILS's own least squares add ~2 ms an iteration (521 wetted nodes).
+``iqn_reuse=0``), each step started from the last one's loads (``predictor="last"``); from their
+linear extrapolation (``predictor="extrapolate"``, the default) Aitken 8.4 (max 11), IQN-ILS 5.2
+(max 9), volumes within 1.2e-4 of the ejected volume and mean pressures within 1.8 Pa of the other
+predictor's. With ``"last"``, the two methods' volumes agree to 5e-5 of the volume (2e-4 of the
+22.8 mL ejected) and their mean pressures to 2.2 Pa (0.08 % of the peak); off a run converged to
+1e-5 (IQN-ILS 9.2 iterations a step, Aitken 17.5), Aitken's volumes by 5e-3 mL and 1.6 Pa,
+IQN-ILS's by 2e-4 mL and 0.9 Pa. Each iteration costs a fluid and a solid step (the solid, 5994
+tets sub-cycled 35 times, is most of it at this size); IQN-ILS's own least squares add ~2 ms an
+iteration (521 wetted nodes).
 
 Conventions. The body's faces are oriented with normals out of the blood (into the tissue), like
 ``left_heart``'s surfaces (the constructor flips faces given the other way, deciding from the tet
@@ -322,6 +326,9 @@ class MyocardiumCoupling:
     coupling_method : :meth:`step`'s iterations, ``"iqn-ils"`` (interface quasi-Newton) or ``"aitken"``.
     iqn_reuse, iqn_filter : IQN-ILS's past steps whose columns it reuses, and its QR filter (a column
         whose part orthogonal to the newer ones is below this fraction of its norm is dropped).
+    predictor : :meth:`step`'s first guess of the loads, ``"extrapolate"`` (linear in time from the
+        last two steps' converged loads, ``2 H_n - H_n-1``; ``H_n`` while there is one) or ``"last"``
+        (``H_n``).
 
     Register with :meth:`attach` (after ``ib.attach``; explicit), or call :meth:`step` for each
     fluid step instead (strongly coupled); ``history`` holds a
@@ -335,7 +342,8 @@ class MyocardiumCoupling:
                  reference_point_m: Sequence[float] | None = None, p_ref_Pa: float = 0.0,
                  safety: float = 0.8, max_substeps: int = 100000, relaxation: float = 1.0,
                  max_speed_m_per_s: float = 10.0, extrapolate: bool = True,
-                 coupling_method: str = "iqn-ils", iqn_reuse: int = 8, iqn_filter: float = 1e-2):
+                 coupling_method: str = "iqn-ils", iqn_reuse: int = 8, iqn_filter: float = 1e-2,
+                 predictor: str = "extrapolate"):
         bodies = ib.markers.bodies
         matches = [k for k, b in enumerate(bodies) if b is body]
         if not matches:
@@ -352,6 +360,8 @@ class MyocardiumCoupling:
             raise InputError("iqn_reuse must be an integer >= 0.", field="iqn_reuse")
         if not (math.isfinite(iqn_filter) and 0.0 < iqn_filter < 1.0):
             raise InputError("iqn_filter must be in (0, 1).", field="iqn_filter")
+        if predictor not in ("extrapolate", "last"):
+            raise InputError('predictor must be "extrapolate" or "last".', field="predictor")
         if reference_point_m is not None and len(reference_point_m) != 3:
             raise InputError("reference_point_m needs three coordinates.", field="reference_point_m")
         self.fluid = fluid
@@ -370,6 +380,9 @@ class MyocardiumCoupling:
         self.coupling_method = coupling_method
         self.iqn_reuse = iqn_reuse
         self.iqn_filter = float(iqn_filter)
+        self.predictor = predictor
+        #: the last two steps' converged loads H_n, H_n-1 (newest first), for the predictor
+        self._converged: list[np.ndarray] = []
         #: IQN-ILS: (V, W) column lists (residual and load differences, newest first) of past steps
         self._iqn_past: list[tuple[list[np.ndarray], list[np.ndarray]]] = []
         self.loads = LoadEvaluator(fluid.box, body.n_markers, probe_cells, (body.blood_side,), extrapolate)
@@ -461,7 +474,8 @@ class MyocardiumCoupling:
         """One strongly coupled step of ``dt_s`` (do not :meth:`attach` for this): iterations on the
         wetted nodes' loads, by ``coupling_method``::
 
-            F~_0 = the last step's loads
+            F~_0 = the predictor: 2 H_n - H_n-1 ("extrapolate", the last two steps' converged loads;
+                   H_n on the second step, zero on the first) or H_n ("last")
             repeat: solid from t_n with F~_k (and T_a(t_n + dt/2)) -> x, v at t_n+1
                     fluid from t_n with the IB at x, v                -> loads H_k = F(F~_k)
                     R_k = H_k - F~_k;  stop when |R_k| < tolerance |H_k|
@@ -474,16 +488,19 @@ class MyocardiumCoupling:
         residuals and of successive loads H of this step (and of the last ``iqn_reuse`` steps), newest
         first, filtered by a QR (Gram-Schmidt) pass that drops a column whose part orthogonal to the
         newer ones is below ``iqn_filter`` of its norm; ``c = argmin |V c + R_k|``, ``F~_k+1 = H_k + W c``
-        (``F~_k + omega0 R_k`` while there are no columns).
+        (``F~_k + omega0 R_k`` while there are no columns). The columns are differences of iterates
+        within one step (each with its own R = H - F~), never across steps, so the predicted F~_0 enters
+        them only as this step's first iterate: a past step's columns stay valid whatever its start.
 
         Both states are restored from copies before each iteration after the first (the fluid's
-        velocity, pressure, time and step count; the solid's positions, velocities and time), so the
-        fluid's other post-step hooks are held back and run once, after the converged iteration; use
-        the IB's ``"predictor"`` scheme (the two-stage one accumulates forces across calls). Stable
-        where the explicit coupling is not (the added-mass ratio above one); each iteration costs a
-        fluid step and a solid step. Returns the iterations; :class:`SolverDiverged` (cause
-        ``"coupling"``) if they do not converge. The whole step runs with the fluid's ``threads`` (if
-        it set any)."""
+        velocity, pressure, time and step count; the solid's positions, velocities, time, substep count
+        and the warm start of its stability bound: a restarted iteration repeats the first bit for
+        bit), so the fluid's other post-step hooks are held back and run once, after the converged
+        iteration; use the IB's ``"predictor"`` forcing scheme (the two-stage one accumulates forces
+        across calls). Stable where the explicit coupling is not (the added-mass ratio above one);
+        each iteration costs a fluid step and a solid step. Returns the iterations;
+        :class:`SolverDiverged` (cause ``"coupling"``) if they do not converge. The whole step runs
+        with the fluid's ``threads`` (if it set any)."""
         if self._attached:
             raise InputError("step() drives the fluid itself: do not attach() the coupling as well.",
                              field="attach")
@@ -542,9 +559,15 @@ class MyocardiumCoupling:
             for k, a in fl.padded.items():
                 np.copyto(self._saved[k], a)
         t_f, n_f = fl.time_s, fl.step_count
-        x0, v0, t_s, n_s = sol.x.copy(), sol.v.copy(), sol.time_s, sol.substeps_taken
+        # the solid's mutable state across advance(): x, v, time, substep count and the warm start of
+        # its stability bound (TetSolid._pu, no public accessor); f, f_ext, energy_J and the work
+        # arrays are recomputed (set_positions, advance), so a restart repeats an iteration exactly
+        x0, v0, t_s, n_s, pu0 = sol.x.copy(), sol.v.copy(), sol.time_s, sol.substeps_taken, sol._pu.copy()
         ta = self._tension(t_f + 0.5 * dt_s)
-        Ft = self.applied_forces_N  # the last step's converged loads (zero at the start)
+        Ft = self.applied_forces_N  # the last step's converged loads H_n (zero at the start)
+        hist = self._converged
+        if self.predictor == "extrapolate" and len(hist) == 2:
+            np.subtract(2.0 * hist[0], hist[1], out=Ft)  # 2 H_n - H_n-1 (hist[0] is H_n)
         iqn = self.coupling_method == "iqn-ils"
         wet = self.body.solid_nodes
         omega = float(omega0)
@@ -560,6 +583,7 @@ class MyocardiumCoupling:
                 if it:
                     sol.set_positions(x0, v0)
                     sol.time_s, sol.substeps_taken = t_s, n_s
+                    np.copyto(sol._pu, pu0)
                     for k, a in fl.padded.items():
                         np.copyto(a, self._saved[k])
                     fl.time_s, fl.step_count = t_f, n_f
@@ -608,7 +632,10 @@ class MyocardiumCoupling:
         if iqn and self.iqn_reuse > 0 and V:  # keep this step's columns for the next ones
             self._iqn_past.insert(0, (V, W))
             del self._iqn_past[self.iqn_reuse:]
-        np.copyto(Ft, self.node_forces_N)  # the next step's first guess
+        np.copyto(Ft, self.node_forces_N)  # the converged loads H_n+1 (the next step's predictor's)
+        hn = hist.pop() if len(hist) == 2 else np.empty_like(Ft)
+        np.copyto(hn, self.node_forces_N)
+        hist.insert(0, hn)
         power = float(np.einsum("ij,ij->", self.node_forces_N, v0))  # at the step's start velocities
         self._record(n_f, fl.time_s, mean_p, power, subs, it + 1, res)
         for hook in hooks:

@@ -175,20 +175,30 @@ def test_physiological_density_diverges_cleanly(heart):
     assert all(np.isfinite(r.cavity_volume_m3) for r in cp.history)
 
 
+def strong_scene(heart, method, predictor="extrapolate", **kw):
+    fluid, solid, body, cp = scene(heart, density=1050.0, ta=lambda t: 20.0 * min(t / 0.04, 1.0),
+                                   attach=False)
+    cp.coupling_method, cp.predictor = method, predictor
+    for k, v in kw.items():
+        setattr(cp, k, v)
+    return fluid, solid, body, cp
+
+
 @pytest.fixture(scope="module")
 def strong(heart):
     """The strongly coupled ramp at the physiological density, 8 fluid steps of 1 ms, by each
-    coupling method (IQN-ILS with its default 8 past steps' columns): (fluid, solid, coupling,
-    iterations, the other hook's steps)."""
-    runs = {}
+    coupling method (IQN-ILS with its default 8 past steps' columns) and predictor (keys ``method``
+    for the default, extrapolated one, ``(method, "last")`` for the last step's loads): (fluid,
+    solid, coupling, iterations, the other hook's steps)."""
+    runs: dict = {}
     for method in ("aitken", "iqn-ils"):
-        fluid, solid, body, cp = scene(heart, density=1050.0, ta=lambda t: 20.0 * min(t / 0.04, 1.0),
-                                       attach=False)
-        cp.coupling_method = method
-        seen: list[int] = []
-        fluid.add_post_step(lambda fl, step, t, dt, seen=seen: seen.append(step))
-        its = [cp.step(1e-3, tolerance=1e-3) for _ in range(8)]
-        runs[method] = (fluid, solid, cp, its, seen)
+        for predictor in ("extrapolate", "last"):
+            fluid, solid, body, cp = strong_scene(heart, method, predictor)
+            seen: list[int] = []
+            fluid.add_post_step(lambda fl, step, t, dt, seen=seen: seen.append(step))
+            its = [cp.step(1e-3, tolerance=1e-3) for _ in range(8)]
+            key = method if predictor == "extrapolate" else (method, predictor)
+            runs[key] = (fluid, solid, cp, its, seen)
     return runs
 
 
@@ -212,13 +222,13 @@ def test_strong_coupling_runs_at_the_physiological_density(strong, method):
 
 
 def test_iqn_ils_needs_fewer_iterations_than_aitken_for_the_same_result(strong):
-    # same residual and test (relative load residual < 1e-3): measured over these 8 steps Aitken
-    # [8, 10, 8, 8, 8, 8, 8, 8], IQN-ILS [9, 8, 7, 7, 5, 5, 5, 5] (its first step has no past columns;
-    # over 30 steps 9.5 vs 5.8 a step, max 10 vs 9)
+    # same residual and test (relative load residual < 1e-3), extrapolated first guesses: measured over
+    # these 8 steps Aitken [8, 10, 8, 7, 8, 7, 7, 7], IQN-ILS [9, 8, 5, 5, 4, 4, 4, 4] (its first step
+    # has no past columns; over 30 steps 8.4 vs 5.2 a step, max 11 vs 9)
     _, _, ca, ia, _ = strong["aitken"]
     _, _, cq, iq, _ = strong["iqn-ils"]
-    assert sum(iq) <= 0.85 * sum(ia)  # measured 51 vs 66
-    assert max(iq[4:]) < min(ia[4:])  # once the past steps' columns are in: measured 5 vs 8
+    assert sum(iq) <= 0.85 * sum(ia)  # measured 43 vs 62
+    assert max(iq[4:]) < min(ia[4:])  # once the past steps' columns are in: measured 4 vs 7
     assert len(cq._iqn_past) == 8 and not ca._iqn_past  # one (V, W) set per step, the last 8 kept
     # the converged results agree within the tolerance's effect: measured volume 1.7e-4 mL apart (2.1e-4
     # of the 0.81 mL ejected), mean pressure 0.20 Pa (2.2e-4 of the 897 Pa at 8 ms)
@@ -226,6 +236,55 @@ def test_iqn_ils_needs_fewer_iterations_than_aitken_for_the_same_result(strong):
     assert float(np.abs(Va - Vq).max()) < 1e-3 * (Vq[0] - Vq[-1])
     pa, pq = ca.series("mean_pressure_Pa"), cq.series("mean_pressure_Pa")
     assert float(np.abs(pa - pq).max()) < 1e-3 * float(np.abs(pq).max())
+
+
+@pytest.mark.parametrize("method", ["aitken", "iqn-ils"])
+def test_extrapolated_first_guess_saves_iterations_for_the_same_result(strong, method):
+    # F~_0 = 2 H_n - H_n-1 against H_n: measured over these 8 steps IQN-ILS 43 vs 51 iterations,
+    # Aitken 62 vs 66 (over 30 steps 5.23 vs 5.73 a step, max 9 both; Aitken 8.37 vs 9.50, max 11 vs 10)
+    _, _, ce, ie, _ = strong[method]
+    _, _, cl, il, _ = strong[method, "last"]
+    assert ce.predictor == "extrapolate" and cl.predictor == "last"
+    assert sum(ie) < sum(il) and ie[:2] == il[:2]  # the same first two steps (nothing to extrapolate)
+    # the converged results agree within the tolerance's effect: measured volumes 8.4e-5 (IQN-ILS),
+    # 5.5e-5 (Aitken) of the ejected volume apart, mean pressures 4.1e-4 and 1.5e-4 of the peak (over
+    # 30 steps 5.8e-5 / 1.2e-4 and 6.5e-4 / 6.2e-4)
+    Ve, Vl = ce.series("cavity_volume_m3"), cl.series("cavity_volume_m3")
+    assert float(np.abs(Ve - Vl).max()) < 2e-4 * (Vl[0] - Vl[-1])
+    pe, pl = ce.series("mean_pressure_Pa"), cl.series("mean_pressure_Pa")
+    assert float(np.abs(pe - pl).max()) < 1e-3 * float(np.abs(pl).max())
+
+
+def test_restarted_iterations_repeat_the_first_bit_for_bit(heart):
+    # two steps (the stability bound's warm start moved off its initial ones, the predictor active),
+    # then a step whose guess never changes (IQN-ILS without past columns, omega0 = 0: the repeated
+    # iterates' zero differences are dropped): every restarted iteration must reproduce the first
+    fluid, solid, body, cp = strong_scene(heart, "iqn-ils", iqn_reuse=0)
+    cp.step(1e-3)
+    cp.step(1e-3)
+    rec: list[tuple] = []
+    advance, loads = cp._advance_solid, cp._fluid_loads
+
+    def advance_rec(*a):
+        subs = advance(*a)
+        rec.append((subs, solid.x.copy(), solid.v.copy(), solid._pu.copy(), solid.time_s,
+                    solid.substeps_taken))
+        return subs
+
+    def loads_rec(*a):
+        mean_p = loads(*a)
+        rec[-1] += (mean_p, cp.node_forces_N.copy(), fluid.u.copy(), fluid.time_s)
+        return mean_p
+
+    cp._advance_solid, cp._fluid_loads = advance_rec, loads_rec  # type: ignore[method-assign]
+    with pytest.raises(SolverDiverged) as err:
+        cp.step(1e-3, tolerance=1e-12, max_iterations=3, omega0=0.0)
+    assert err.value.cause == "coupling" and len(rec) == 3
+    assert np.abs(rec[0][3] - 1.0).max() > 1e-3  # the warm start is not its initial state
+    for r in rec[1:]:
+        assert len(r) == len(rec[0])
+        for a, b in zip(r, rec[0], strict=True):
+            assert np.array_equal(a, b)
 
 
 def test_too_large_step_raises(heart):
@@ -246,6 +305,7 @@ def test_input_checks(heart):
         MyocardiumCoupling(fluid, cp.ib, body, relaxation=0.0)
     with pytest.raises(InputError):
         SolidSurfaceBody(solid, endocardial_faces(heart), refine=4)
-    for bad in ({"coupling_method": "newton"}, {"iqn_reuse": -1}, {"iqn_filter": 0.0}, {"iqn_filter": 1.0}):
+    for bad in ({"coupling_method": "newton"}, {"iqn_reuse": -1}, {"iqn_filter": 0.0}, {"iqn_filter": 1.0},
+                {"predictor": "quadratic"}):
         with pytest.raises(InputError):
             MyocardiumCoupling(fluid, cp.ib, body, **bad)
