@@ -62,6 +62,17 @@ from solver.structure.kernels import verlet_kick, verlet_kick_drift
 
 
 @njit(cache=True, inline="always")
+def _scatter(f, tets, grads, e, scale, A):
+    """``f[n] -= scale A grad(phi_a)`` for the four nodes ``n`` of element ``e`` (a stress ``A`` times
+    the reference volume ``scale`` into nodal forces)."""
+    for a in range(4):
+        n = tets[e, a]
+        g0, g1, g2 = grads[e, a, 0], grads[e, a, 1], grads[e, a, 2]
+        for i in range(3):
+            f[n, i] -= scale * (A[i, 0] * g0 + A[i, 1] * g1 + A[i, 2] * g2)
+
+
+@njit(cache=True, inline="always")
 def _sym3_max_eig(a00, a11, a22, a01, a02, a12):
     """Upper bound of the largest eigenvalue of a symmetric 3 x 3 matrix (Gershgorin rows; exact for a
     diagonal matrix, and a quarter of the cost of the trigonometric closed form)."""
@@ -212,11 +223,7 @@ def solid_forces(x, tets, grads, vol0, gamma, fib, p, density, passive, Ta, noda
                     for j in range(3):
                         cn += cof[i, j] * cof[i, j]
                 bw[e, 0] += abs(Ta[e]) * (math.sqrt(cn / l2) + 3.0 * abs(J) / l2)
-        for a in range(4):
-            n = tets[e, a]
-            g0, g1, g2 = grads[e, a, 0], grads[e, a, 1], grads[e, a, 2]
-            for i in range(3):
-                f[n, i] -= v * (P[i, 0] * g0 + P[i, 1] * g1 + P[i, 2] * g2)
+        _scatter(f, tets, grads, e, v, P)
     if do_nodal:
         for i in range(pn.shape[0]):
             d = pn[i] / vn0[i] - 1.0
@@ -230,11 +237,7 @@ def solid_forces(x, tets, grads, vol0, gamma, fib, p, density, passive, Ta, noda
                 pv = 0.25 * (pn[tets[e, 0]] + pn[tets[e, 1]] + pn[tets[e, 2]] + pn[tets[e, 3]])
                 cof = cofs[e]
                 vp = vol0[e] * pv
-                for a in range(4):
-                    n = tets[e, a]
-                    g0, g1, g2 = grads[e, a, 0], grads[e, a, 1], grads[e, a, 2]
-                    for i in range(3):
-                        f[n, i] -= vp * (cof[i, 0] * g0 + cof[i, 1] * g1 + cof[i, 2] * g2)
+                _scatter(f, tets, grads, e, vp, cof)
             if bound:
                 lam = max(lam, 4.0 / density * ((bw[e, 0] + 2.0 * abs(pv) * bw[e, 1]) * gamma[e]
                                                 + kappa * bw[e, 2]))
