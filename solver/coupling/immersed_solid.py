@@ -1,0 +1,305 @@
+"""Peskin-type immersed boundary for the tetrahedral myocardium (IBFE-like), and active membranes.
+
+Model (Griffith & Luo 2017, Int J Numer Meth Biomed Eng 33:e2888, DOI 10.1002/cnm.2888, with the
+nodal forces of a finite-element solid; the time scheme of :class:`solver.coupling.fsi.
+ImmersedMembranes`, Lai & Peskin 2000 midpoint). The nodes of a :class:`~solver.structure.solid.
+TetSolid` are Lagrangian points that move with the MLS-interpolated fluid velocity; their passive
+(Guccione) plus active (fibre tension T_a) nodal forces are spread into the fluid as a body force. The
+solid carries no inertia of its own (its mass is that of the fluid it occupies: density ratio 1; the
+tissue's 1050 kg/m^3 in blood of 1060 is neglected), so there is no added-mass instability and no
+sub-iteration. With ``I`` the MLS interpolation at the nodes, ``S`` its transpose, ``F(X, T_a)`` the
+solid's nodal force (N), one fluid step of size dt::
+
+    X*      = X^n + dt/2 I[u^n](X^n)
+    T_a     = tension(t^n + dt/2)                          (a callable; or the array last set)
+    f       = S[F(X*, T_a)](X*) / (rho h^3)                (held in all 3 RK3 substeps)
+    u^{n+1} = fluid step with the body force f
+    X^{n+1} = X^n + dt I[(u^n + u^{n+1}) / 2](X*),   V = I[(u^n + u^{n+1}) / 2](X*)
+
+Clamped nodes do not move and their force is not spread. What is not the paper's: IBFE spreads the
+first Piola stress by quadrature over the elements (and projects the force onto the element space);
+here the nodal forces are spread at the nodes, so the mesh should not be coarser than ~the grid
+(a node per cell or more) or the fluid leaks between the nodes.
+
+Stability. The force is explicit in X, so the step is limited by the solid's stiffness acting on the
+mass of the fluid it is spread onto. With ``lam_s`` the solid's own bound of ``lam_max(M_s^-1 K)``
+(:meth:`TetSolid.stable_time_step`, node masses ``m_i``): ``K <= lam_s M_s``, and the grid operator
+``(rho h^3)^-1 S K I <= lam_s (rho h^3)^-1 S M_s I`` whose largest eigenvalue is at most (Gershgorin)
+``r = max_g sum_i m_i |phi_i(g)| sum_q |phi_i(q)| / (rho h^3)``, the solid mass spread per grid point
+over the fluid's (r ~ rho_s / rho ~ 1 for a mesh finer than the grid inside the tissue). The midpoint
+scheme is position Verlet on ``X'' = -lam X`` (stable for ``dt sqrt(lam) < 2``), so
+``time_step_estimate(safety) = safety * 2 / sqrt(lam_s r)``. The incompressible fluid removes most of
+the dilatational motion that dominates ``lam_s`` for a large bulk modulus, so the bound is
+conservative there (measured below).
+
+Measured (this machine, 2 shared cores; see the tests for the small scene):
+(LV wall of left_heart(spacing_mm=5), 4 mm cells, base clamped; T_a ramped to 20 kPa in 10 ms)
+the estimate is 125 us at every bulk modulus (1000, 100, 50 kPa; the solid alone, with its bulk
+term: 79 us at 1 MPa); 1x and 2x it run 300 steps, 4x diverges (CFL, ~45 steps). Ejection (20 kPa in
+40 ms, 30 ms): flux out of the base disk / -dV/dt = 1.04 (partitioned coupling: 0.82), cavity
+118.7 -> 100.1 mL, tissue volume -0.13 % (1 MPa).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from solver.coupling.fsi import ImmersedMembranes
+from solver.errors import InputError, SolverDiverged
+from solver.fluid import FluidSolver, Substep
+from solver.grid.box import Box
+from solver.ib import kernels as IK
+from solver.ib.forcing import field_offset
+from solver.structure import SpringNetwork
+from solver.structure import solid_kernels as SK
+from solver.structure.solid import TetSolid
+
+TensionLike = np.ndarray | Callable[[float], "np.ndarray | None"] | None
+ExtraForces = Callable[[np.ndarray, np.ndarray], None]
+
+
+class ImmersedSolid:
+    """Peskin-type immersed boundary of a :class:`TetSolid` (module docstring); register with
+    :meth:`attach` (before any direct-forcing IB of rigid bodies, so that its force is honoured).
+
+    ``tension``: None (passive), an array per tet (kPa) or a callable ``tension(time_s) -> array per
+    tet (kPa) | None`` evaluated at the step's midpoint time; :meth:`set_tension` replaces it by an
+    array. After every fluid step ``solid.x`` holds ``X^{n+1}``, ``solid.v`` the nodes' velocity of
+    the step, ``solid.time_s`` the fluid's time and ``solid.energy_J`` = :attr:`elastic_energy_J`
+    (the passive energy at the midpoint ``X*``); ``solid.f`` is not updated. Raises
+    :class:`SolverDiverged` (cause ``"nan"``) on non-finite nodes and (``"inverted"``) when a tet's
+    ``det F <= 0`` at a midpoint.
+    """
+
+    def __init__(self, box: Box, solid: TetSolid, density_kg_per_m3: float, tension: TensionLike = None):
+        if not (math.isfinite(density_kg_per_m3) and density_kg_per_m3 > 0.0):
+            raise InputError("density_kg_per_m3 must be positive.", field="density_kg_per_m3")
+        self.box = box
+        self.solid = solid
+        self.density = float(density_kg_per_m3)
+        self._origin = np.asarray(box.origin, dtype=float)
+        self._h = np.asarray(box.spacing, dtype=float)
+        self._cells = np.asarray(box.cells, dtype=np.int64)
+        self._per = np.array([1 if box.is_periodic(a) else 0 for a in range(3)], dtype=np.int64)
+        self._off = {f: field_offset(f) for f in "uvw"}
+        n, m = solid.n_nodes, solid.n_tets
+        self._idx = {f: np.zeros((n, 27, 3), dtype=np.int64) for f in "uvw"}
+        self._phi = {f: np.zeros((n, 27)) for f in "uvw"}
+        self._dphi = np.zeros((1, 27, 3))
+        self._x0 = solid.x.copy()
+        self._xs = solid.x.copy()
+        self._xn = np.zeros((n, 3))
+        self._F = np.zeros((n, 3))
+        self._U = np.zeros((n, 3))
+        self._val = np.zeros(n)
+        self._coef = np.full(n, 1.0 / (self.density * box.cell_volume))
+        self._fixed = np.flatnonzero(solid.clamped)
+        self._ta_Pa = np.zeros(m)
+        self._no_ta = np.zeros(0)
+        self._tension_fn: Callable[[float], np.ndarray | None] | None = None
+        self._active = False
+        self.elastic_energy_J = 0.0
+        self._u_old: list[np.ndarray] = []
+        self._fluid: FluidSolver | None = None
+        self._alpha0 = 1.0
+        self._ready_step = -1
+        if callable(tension):
+            self._tension_fn = tension
+        elif tension is not None:
+            self.set_tension(tension)
+
+    # ---- tension ------------------------------------------------------------------------------
+    def set_tension(self, Ta_kPa_per_tet: np.ndarray | float | None) -> None:
+        """Hold the active tension ``Ta_kPa_per_tet`` (one value per tet, or one value; kPa; None:
+        none) from the next step on (replaces a callable given to the constructor)."""
+        self._tension_fn = None
+        self._store_tension(Ta_kPa_per_tet)
+
+    def _store_tension(self, ta: np.ndarray | float | None) -> None:
+        if ta is None:
+            self._active = False
+            return
+        arr = np.asarray(ta, dtype=np.float64)
+        if arr.shape not in ((), (1,), self._ta_Pa.shape):
+            raise InputError(f"The tension must be one value or one per tet ({self._ta_Pa.size}).",
+                             field="tension")
+        np.multiply(arr, 1e3, out=self._ta_Pa)
+        if not math.isfinite(float(self._ta_Pa.sum())):
+            raise InputError("The tension must be finite.", field="tension")
+        self._active = True
+
+    @property
+    def tension_kPa(self) -> np.ndarray | None:
+        """The active tension per tet (kPa) of the last step (or set), None when passive."""
+        return self._ta_Pa / 1e3 if self._active else None
+
+    # ---- coupling -----------------------------------------------------------------------------
+    def attach(self, fluid: FluidSolver) -> None:
+        """Register the spreading forcing and the position update (post-step hook) on ``fluid``; the
+        fluid's velocity at this moment is ``u^0`` (set it before attaching, or call :meth:`sync`)."""
+        if fluid.box is not self.box and fluid.box.cells != self.box.cells:
+            raise InputError("The solid was built for another box.", field="box")
+        self._fluid = fluid
+        self._alpha0 = fluid.stepping.coefficients.alpha[0]
+        self._u_old = [np.zeros(fluid.box.padded_shape) for _ in range(3)]
+        self.sync()
+        fluid.add_forcing(self)
+        fluid.add_post_step(self._after_step)
+
+    def sync(self) -> None:
+        """Take the fluid's current velocity as ``u^n`` (after changing it outside ``advance``)."""
+        fl = self._fluid
+        if fl is None:
+            raise InputError("attach the solid to a fluid first.", field="fluid")
+        for c, name in enumerate("uvw"):
+            np.copyto(self._u_old[c], fl.padded[name])
+        self._ready_step = fl.step_count
+
+    def _stencils(self, X: np.ndarray) -> None:
+        for f in "uvw":
+            IK.mls_weights(X, self._origin, self._h, self._cells, self._off[f], self._per, self._idx[f],
+                           self._phi[f], self._dphi, False)
+
+    def _interpolate(self, fields: list[np.ndarray], out: np.ndarray, weight: float) -> None:
+        for c, f in enumerate("uvw"):
+            IK.interpolate(fields[c], self._idx[f], self._phi[f], self._val)
+            if weight != 1.0:
+                self._val *= weight
+            out[:, c] += self._val
+
+    def _check(self, x: np.ndarray, step: int, time_s: float) -> None:
+        if not math.isfinite(float(x.sum())):
+            raise SolverDiverged(f"Myocardium nodes are not finite at step {step}.", step=step,
+                                 time_s=time_s, cause="nan")
+
+    def _midpoint(self, dt: float, step: int, time_s: float) -> None:
+        """X* = X^n + dt/2 I[u^n](X^n), the tension at t^n + dt/2 and F(X*) (stencils left at X*)."""
+        sol = self.solid
+        np.copyto(self._x0, sol.x)
+        np.copyto(self._xs, sol.x)
+        if self._ready_step == step:
+            self._U.fill(0.0)
+            self._stencils(sol.x)
+            self._interpolate(self._u_old, self._U, 1.0)
+            self._U[self._fixed] = 0.0
+            self._U *= 0.5 * dt
+            self._xs += self._U
+        self._check(self._xs, step, time_s)
+        if self._tension_fn is not None:
+            self._store_tension(self._tension_fn(time_s + 0.5 * dt))
+        self._stencils(self._xs)
+        ta = self._ta_Pa if self._active else self._no_ta
+        self.elastic_energy_J = sol._eval(self._xs, self._F, 1, ta, 0)  # passive + active, one pass
+        jmin = float(sol._stats[0])
+        if not (jmin > 0.0 and math.isfinite(self.elastic_energy_J)):
+            cause = "inverted" if jmin <= 0.0 else "nan"
+            raise SolverDiverged(f"Myocardium at step {step}: min det F = {jmin:.3g}, energy "
+                                 f"{self.elastic_energy_J:.3g} J ({cause}).", step=step, time_s=time_s,
+                                 cause=cause)
+        self._F[self._fixed] = 0.0
+
+    def __call__(self, stage: Substep) -> None:
+        if stage.substep == 0:
+            self._midpoint(stage.dt_substep_s / self._alpha0, stage.step, stage.time_s)
+        for c, (name, f) in enumerate(zip("uvw", (stage.fx, stage.fy, stage.fz), strict=True)):
+            np.copyto(self._val, self._F[:, c])
+            IK.spread(self._val, self._coef, self._idx[name], self._phi[name], f)
+
+    def _after_step(self, fluid: FluidSolver, step: int, time_s: float, dt_s: float) -> None:
+        new = [fluid.padded[n] for n in "uvw"]
+        U = self._U
+        U.fill(0.0)
+        self._interpolate(self._u_old, U, 0.5)
+        self._interpolate(new, U, 0.5)
+        U[self._fixed] = 0.0
+        x = self._xn
+        np.multiply(U, dt_s, out=x)
+        x += self._x0
+        self._check(x, step, time_s)
+        sol = self.solid
+        np.copyto(sol.x, x)
+        np.copyto(sol.v, U)
+        sol.time_s = time_s
+        sol.energy_J = self.elastic_energy_J
+        for c in range(3):
+            np.copyto(self._u_old[c], new[c])
+        self._ready_step = step + 1
+
+    # ---- diagnostics --------------------------------------------------------------------------
+    def mass_ratio(self) -> float:
+        """``r = max_g sum_i m_i |phi_i(g)| sum_q |phi_i(q)| / (rho h^3)`` over the free nodes at the
+        current positions (module docstring): the solid mass spread per grid point over the fluid's."""
+        sol = self.solid
+        free = ~sol.clamped
+        r = 0.0
+        grid = np.zeros(self.box.padded_shape)
+        for f in "uvw":
+            IK.mls_weights(sol.x, self._origin, self._h, self._cells, self._off[f], self._per, self._idx[f],
+                           self._phi[f], self._dphi, False)
+            aphi = np.abs(self._phi[f])
+            w = np.where(free, sol.mass_kg * aphi.sum(axis=1), 0.0)
+            grid.fill(0.0)
+            IK.spread(w, self._coef, self._idx[f], aphi, grid)
+            r = max(r, float(grid.max()))
+        return r
+
+    def solid_stiffness_bound(self, volumetric: bool = False) -> float:
+        """``lam_s`` (1/s^2), the solid's element-by-element bound of ``lam_max(M_s^-1 K)`` at the
+        current positions and tension (:mod:`solver.structure.solid_kernels`); ``volumetric=False``
+        (the estimate's) leaves out the bulk-modulus term, which the incompressible fluid carries."""
+        sol = self.solid
+        p = sol._p.copy()
+        if not volumetric:
+            p[4] = 0.0
+        ta = self._ta_Pa if self._active else self._no_ta
+        stats = np.zeros(3)
+        SK.solid_forces(sol.x, sol.tets, sol._grads, sol.volume0_m3, sol._gamma, sol.fibres, p,
+                        sol.material.density_kg_per_m3, 1, ta, 0, sol._vn0, np.zeros(sol.n_nodes),
+                        np.zeros((sol.n_tets, 3, 3)), np.zeros((sol.n_tets, 3)), 1, np.zeros_like(sol.x),
+                        stats)
+        return float(stats[2])
+
+    def time_step_estimate(self, safety: float = 0.5) -> float:
+        """``safety * 2 / sqrt(lam_s r)`` (module docstring): ``lam_s`` the solid's stiffness bound
+        without its bulk term at the current positions and tension (:meth:`solid_stiffness_bound`),
+        ``r`` :meth:`mass_ratio` (the grid mass rho h^3)."""
+        if not (math.isfinite(safety) and safety > 0.0):
+            raise InputError("safety must be positive.", field="safety")
+        if self._tension_fn is not None:
+            self._store_tension(self._tension_fn(self.solid.time_s))
+        lam = self.solid_stiffness_bound() * self.mass_ratio()
+        if not math.isfinite(lam):
+            raise SolverDiverged("The myocardium's stiffness bound is not finite.", time_s=self.solid.time_s,
+                                 cause="nan")
+        return math.inf if lam <= 0.0 else safety * 2.0 / math.sqrt(lam)
+
+    def force_on_fluid(self) -> np.ndarray:
+        """Total force (N) the solid put on the fluid in the last step (its free nodes' forces at X*)."""
+        return self._F.sum(axis=0)
+
+
+class ActiveMembranes(ImmersedMembranes):
+    """:class:`ImmersedMembranes` with, per network, an optional ``extra_forces(x, out)`` hook that adds
+    forces (N) at the midpoint positions ``x`` (N, 3) into ``out`` (N, 3) (e.g. the active tension of
+    the left atrium, :func:`solver.electrophysiology.tension.active_nodal_forces` times 1e-3 on the m
+    positions x 1e3); the hooks' forces on clamped nodes are not spread either. ``extra_forces`` is a
+    list with one callable or None per network."""
+
+    def __init__(self, box: Box, networks: list[SpringNetwork], density_kg_per_m3: float,
+                 volume_modulus_Pa: float = 0.0, extra_forces: list[ExtraForces | None] | None = None):
+        super().__init__(box, networks, density_kg_per_m3, volume_modulus_Pa)
+        extra = list(extra_forces) if extra_forces is not None else [None] * len(networks)
+        if len(extra) != len(networks):
+            raise InputError("Give one extra_forces entry (callable or None) per network.",
+                             field="extra_forces")
+        self.extra_forces = extra
+
+    def _midpoint(self, dt: float, step: int) -> None:
+        super()._midpoint(dt, step)
+        for hook, st in zip(self.extra_forces, self._state, strict=True):
+            if hook is not None:
+                hook(st.xs, st.F)
+                st.F[st.fixed] = 0.0

@@ -1,0 +1,177 @@
+"""Peskin-type immersed boundary of the tetrahedral myocardium (``solver.coupling.immersed_solid``).
+
+Scene: the LV wall of ``left_heart(spacing_mm=5)`` (1563 nodes, 5994 tets, base ring clamped) in a 96 mm
+box of blood at 24^3 (4 mm cells), closed walls; the cavity opens at the base plane into the rest of
+the box. The same set-up as ``test_myocardium.py`` (built here), at the physiological tissue density
+(the IB solid has no inertia of its own: no added mass, no sub-iterations)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from solver.coupling.immersed_solid import ActiveMembranes, ImmersedSolid
+from solver.coupling.myocardium import disk_flux
+from solver.errors import InputError, SolverDiverged
+from solver.fluid import FluidParameters, FluidSolver, TimeStepping
+from solver.geometry.left_heart import left_heart
+from solver.grid import Box
+from solver.structure import MembraneMaterial, SpringNetwork, icosphere
+from solver.structure.solid import MyocardiumMaterial, TetSolid, boundary_faces, cavity_volume
+
+RHO, NU = 1060.0, 3.5e-6
+L, ORIGIN = 0.096, (0.004, 0.004, 0.0)
+
+
+@pytest.fixture(scope="module")
+def heart():
+    return left_heart(spacing_mm=5.0)
+
+
+def cavity_faces(heart) -> np.ndarray:
+    """The endocardium of the myocardium mesh, oriented out of the cavity (into the tissue)."""
+    m = heart.myocardium
+    nm = heart.lv_endocardium_myo
+    endo = np.zeros(m.n_nodes, dtype=bool)
+    endo[nm[nm >= 0]] = True
+    bf = boundary_faces(m.cells, m.points)  # normals out of the tissue
+    return bf[endo[bf].all(axis=1)][:, [0, 2, 1]]
+
+
+def scene(heart, tension=None, n=24, bulk_kPa=1000.0):
+    m, p = heart.myocardium, heart.params
+    base = np.abs(m.points[:, 2] - p.base_z_mm) < 1e-6
+    solid = TetSolid.from_mesh(m, MyocardiumMaterial(bulk_modulus_kPa=bulk_kPa), clamped=base)
+    box = Box((n, n, n), (L, L, L), origin=ORIGIN)
+    fluid = FluidSolver(box, FluidParameters(kinematic_viscosity_m2_per_s=NU, density_kg_per_m3=RHO),
+                        TimeStepping(viscous="explicit"), planner_effort="FFTW_ESTIMATE", threads=1)
+    ib = ImmersedSolid(box, solid, RHO, tension)
+    ib.attach(fluid)
+    return fluid, solid, ib
+
+
+def test_at_rest_nothing_moves(heart):
+    fluid, solid, ib = scene(heart)
+    x0 = solid.x.copy()
+    dt = ib.time_step_estimate()
+    fluid.advance(steps=10, dt=dt)
+    # stress-free solid, no tension: round-off only (measured 1e-15 m/s after one step)
+    assert fluid.diagnostics().max_velocity < 1e-12
+    assert float(np.abs(solid.v).max()) < 1e-12
+    assert float(np.abs(solid.x - x0).max()) < 1e-15
+    assert abs(solid.time_s - 10 * dt) < 1e-15
+
+
+def test_contraction_ejects_through_the_base(heart):
+    fluid, solid, ib = scene(heart, tension=lambda t: 20.0 * min(t / 0.04, 1.0))
+    p = heart.params
+    faces = cavity_faces(heart)
+    dt = ib.time_step_estimate()
+    zb = 1e-3 * p.base_z_mm
+    axis = (1e-3 * p.lv_axis_x_mm, 1e-3 * p.lv_axis_y_mm, 0.0)
+    r, h = 1e-3 * p.lv_base_radius_mm, fluid.box.spacing[0]
+    V, q = [cavity_volume(solid.x, faces)], []
+    w0 = solid.volume()
+
+    def hook(fl, step, t, dts):
+        V.append(cavity_volume(solid.x, faces))
+        q.append([disk_flux(fl, 2, zb, axis, r + d) for d in (-h, 0.0, h)])
+
+    fluid.add_post_step(hook)
+    steps = int(round(0.03 / dt))
+    fluid.advance(steps=steps, dt=dt)
+    Va, qa = np.array(V), np.array(q)
+    assert 110e-6 < Va[0] < 125e-6  # the LV cavity up to the base plane
+    assert np.all(np.diff(Va) < 0.0)  # shrinks every step
+    assert Va[0] - Va[-1] > 10e-6  # measured 18.5 mL in 30 ms (partitioned, 10x dense wall: 19.6)
+    # flux out through the base ring's disk against -dV/dt (steps after the first third): the IB wall
+    # moves with the blood, so it does not leak as the partitioned coupling's (0.82 at this grid):
+    # measured 1.04; a disk a cell narrower 0.74, a cell wider 0.95 (return flow outside the rim)
+    ej = -np.diff(Va) / dt
+    late = slice(steps // 3, None)
+    ratio = [qa[late, k].sum() / ej[late].sum() for k in range(3)]
+    assert 0.9 < ratio[1] < 1.15
+    assert ratio[1] > max(ratio[0], ratio[2])
+    # the tissue keeps its volume (bulk modulus 1 MPa and the incompressible fluid): measured -0.13 %
+    assert abs(solid.volume() / w0 - 1.0) < 5e-3
+    assert ib.elastic_energy_J > 0.0 and solid.energy_J == ib.elastic_energy_J
+    assert np.isfinite(solid.v).all() and float(np.abs(solid.v[solid.clamped]).max()) == 0.0
+
+
+@pytest.mark.parametrize("factor, stable", [(1.0, True), (4.0, False)])
+def test_time_step_estimate_is_stable_and_four_times_it_diverges(heart, factor, stable):
+    # T_a ramped to 20 kPa over 10 ms; measured: 1x and 2x the estimate (125 us) run 300 steps, 4x
+    # diverges (cause "cfl", ~45 steps); the same at bulk moduli of 100 and 50 kPa (2x inverts ~60 ms)
+    fluid, solid, ib = scene(heart, tension=lambda t: 20.0 * min(t / 0.01, 1.0))
+    dt = factor * ib.time_step_estimate()
+    assert 1e-4 < dt / factor < 1.6e-4  # measured 125 us (the solid alone, with its bulk term: 79 us)
+    if stable:
+        fluid.advance(steps=150, dt=dt)
+        assert np.isfinite(solid.x).all() and fluid.diagnostics().max_velocity < 5.0  # measured 3.2
+    else:
+        with pytest.raises(SolverDiverged):
+            fluid.advance(steps=150, dt=dt)
+
+
+def test_spread_force_is_the_sum_of_the_nodal_forces(heart):
+    ta = np.random.default_rng(1).uniform(0.0, 30.0, heart.myocardium.cells.shape[0])
+    fluid, solid, ib = scene(heart, tension=ta)
+    seen = []
+    cv = RHO * fluid.box.cell_volume
+
+    def capture(stage):  # runs after the solid's forcing in the same group: sees its force
+        if stage.substep == 0:
+            seen.append([cv * float(f.sum()) for f in (stage.fx, stage.fy, stage.fz)])
+
+    fluid.add_forcing(capture)
+    fluid.advance(steps=2, dt=ib.time_step_estimate())
+    total = ib.force_on_fluid()
+    # the clamped base carries the rest: the free nodes' forces do not sum to zero
+    assert float(np.abs(total).max()) > 1e-3
+    assert np.allclose(seen[-1], total, rtol=1e-10, atol=1e-14)  # MLS weights sum to one
+    F = np.zeros_like(solid.x)
+    solid._eval(ib._xs, F, 1, ta * 1e3, 0)
+    assert np.allclose(F[~solid.clamped].sum(axis=0), total, rtol=1e-12, atol=1e-14)
+
+
+def test_inputs_and_inversion(heart):
+    fluid, solid, ib = scene(heart)
+    with pytest.raises(InputError):
+        ib.set_tension(np.zeros(3))
+    with pytest.raises(InputError):
+        ib.set_tension(np.full(solid.n_tets, np.nan))
+    with pytest.raises(InputError):
+        ImmersedSolid(fluid.box, solid, -1.0)
+    ib.set_tension(10.0)
+    assert np.allclose(ib.tension_kPa, 10.0)
+    x = solid.x.copy()
+    t = solid.tets[0]
+    x[t[0]] = x[t[1:]].mean(axis=0) * 2.0 - x[t[0]]  # mirror one node through the opposite face
+    solid.x[:] = x
+    with pytest.raises(SolverDiverged) as err:
+        fluid.advance(steps=1, dt=1e-5)
+    assert err.value.cause == "inverted"
+
+
+def test_active_membrane_hook_adds_its_force():
+    n, h = 12, 0.01 / 12
+    box = Box((n, n, n), (0.01, 0.01, 0.01))
+    fluid = FluidSolver(box, FluidParameters(kinematic_viscosity_m2_per_s=NU, density_kg_per_m3=RHO),
+                        TimeStepping(viscous="explicit"), planner_effort="FFTW_ESTIMATE", threads=1)
+    net = SpringNetwork(icosphere(2, 0.0025, (0.005, 0.005, 0.005)), MembraneMaterial(), 1e-3)
+    g = np.array([0.0, 0.0, 1e-6])
+    seen = []
+
+    def push(x, out):
+        seen.append(x.copy())
+        out += g
+
+    mem = ActiveMembranes(box, [net], RHO, extra_forces=[push])
+    mem.attach(fluid)
+    fluid.advance(steps=1, dt=1e-5)
+    assert len(seen) == 1 and np.allclose(seen[0], net.x, atol=1e-9)  # at X* (~X at rest)
+    # internal forces of a free network sum to zero: the total is the hook's
+    assert np.allclose(mem.force_on_fluid(0), net.mesh.n_nodes * g, rtol=1e-9, atol=1e-15)
+    assert fluid.diagnostics().max_velocity > 0.0 and h > 0.0
+    with pytest.raises(InputError):
+        ActiveMembranes(box, [net], RHO, extra_forces=[None, None])
