@@ -38,7 +38,8 @@ def _gauss(tau, centre, sigma):
     return np.exp(-0.5 * (d / sigma) ** 2)
 
 
-def _record(beats=4, seed=0, shift_s=0.0, a_wave=True, first_beat_differs=True, uniform=False):
+def _record(beats=4, seed=0, shift_s=0.0, a_wave=True, first_beat_differs=True, uniform=False,
+            e_mL_per_s=500.0, a_mL_per_s=300.0):
     rng = np.random.default_rng(seed)
     n = int(beats * T / 4e-4)
     dt = np.full(n, 1e-3) if uniform else rng.uniform(4e-4, 1.6e-3, n)
@@ -63,8 +64,8 @@ def _record(beats=4, seed=0, shift_s=0.0, a_wave=True, first_beat_differs=True, 
     net = np.where(sys_, D * s, -50 * np.sin(np.pi * u / 0.5))
     p_lv = p_ao + net
     p_la = 10 + 3 * np.sin(2 * np.pi * tau / T) + 2 * np.sin(4 * np.pi * tau / T) + extra
-    e_amp = np.where(first, 2.0, 1.0) * 500e-6
-    q_mv = e_amp * _gauss(tau, 0.55, 0.035) + (300e-6 * _gauss(tau, 0.74, 0.03) if a_wave else 0.0)
+    e_amp = np.where(first, 2.0, 1.0) * e_mL_per_s * 1e-6
+    q_mv = e_amp * _gauss(tau, 0.55, 0.035) + (a_mL_per_s * 1e-6 * _gauss(tau, 0.74, 0.03) if a_wave else 0.0)
     q_mv = q_mv - np.where(sys_, 10e-6 * s, 0.0)
     ke = 1e-3 * (0.2 + 8 * _gauss(tau, 0.25, 0.04) + 3 * _gauss(tau, 0.56, 0.03)
                  + (1.5 * _gauss(tau, 0.75, 0.025) if a_wave else 0.0))
@@ -211,6 +212,41 @@ def test_missing_a_wave_is_nan_with_a_flag():
     assert "mitral_a_peak_mL_per_s" not in r["metrics"] and "mitral_ea_ratio" not in r["metrics"]
     assert r["metrics"]["mitral_e_peak_mL_per_s"] == pytest.approx(500.0, rel=1e-3)
     assert any("fused" in n for n in r["notes"])
+
+
+def test_a_wave_taller_than_e_is_still_the_later_one():
+    """Impaired relaxation (E/A < 1, common with AS): the earlier hump is E even when lower."""
+    w = beat_metrics(_record(e_mL_per_s=250.0, a_mL_per_s=450.0), T)["waves"]
+    assert w["mitral_e_peak_mL_per_s"] == pytest.approx(250.0, rel=1e-3)
+    assert w["mitral_a_peak_mL_per_s"] == pytest.approx(450.0, rel=1e-3)
+    assert w["mitral_ea_ratio"] == pytest.approx(250 / 450, rel=2e-3)
+    assert w["mitral_e_time_s"] == pytest.approx(0.55, abs=2e-3)
+
+
+def test_step_noise_and_leakage_blips_do_not_move_systole_or_the_waves():
+    """Per-step noise (1 % of the E peak on q_MV and K) and ±1 mL/s leakage through the closed
+    aortic valve in diastole: systole is still the ejection, E and A are still found."""
+    rec = _record()
+    rng = np.random.default_rng(7)
+    tau = np.mod(rec["t_s"], T)
+    closed = (tau > 0.45) & (tau < 1.0)
+    rec["q_av_m3_per_s"] = rec["q_av_m3_per_s"] + np.where(closed, 1e-6 * np.sin(2 * np.pi * tau / 0.01), 0.0)
+    rec["q_mv_m3_per_s"] = rec["q_mv_m3_per_s"] + 5e-6 * rng.standard_normal(tau.size)
+    rec["ke_J"] = rec["ke_J"] + 3e-5 * rng.standard_normal(tau.size)
+    r = beat_metrics(rec, T)
+    m, w = r["metrics"], r["waves"]
+    assert m["tpd_net_mean_mmHg"] == pytest.approx(2 * D / math.pi, rel=1e-4)
+    assert m["ejection_time_s"] == pytest.approx(0.3, abs=1e-5)
+    assert r["flags"]["a_wave_found"] and r["flags"]["kinetic_energy_a_found"]
+    assert w["mitral_e_peak_mL_per_s"] == pytest.approx(500.0, rel=0.02)
+    assert w["mitral_a_peak_mL_per_s"] == pytest.approx(300.0, rel=0.03)
+    assert w["mitral_a_time_s"] == pytest.approx(0.74, abs=5e-3)
+    assert w["kinetic_energy_a_peak_mJ"] == pytest.approx(1.7, rel=0.03)
+
+
+def test_without_an_lvot_area_the_echo_continuity_is_left_out():
+    r = beat_metrics(_record(beats=2), T)
+    assert "ava_continuity_lvot_cm2" not in r["metrics"] and not r["flags"]["lvot_continuity"]
 
 
 def test_volume_balance_reports_a_leak():
