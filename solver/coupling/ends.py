@@ -30,9 +30,11 @@ Ends (explicit, lagged coupling). :class:`OutletEnd` (axis along the flow, out o
 holds ``p_outside + rise = p_LA side`` with ``rise = p_reservoir - R_v Q`` (flow into the atrium
 positive), i.e. ``J = -rise``. After each fluid step (post-step hook) the end measures ``Q`` of
 the step just taken (:meth:`PressurePlug.flux`, the staggered faces that cross the plug's mid
-section: a closed staircase of cell faces, so for a discretely divergence-free field it is the
-flux through any section of the tube), advances its 0D model over that step with ``Q`` held
-constant and sets ``J`` for the NEXT step (held constant over its three RK3 substeps).
+section within the radius: a staircase of cell faces, so for a discretely divergence-free field
+and an impermeable tube it is the flux through any section of the tube; an immersed-boundary tube
+leaks a little, and the staircase of an oblique plug only approximates the disc), advances its
+0D model over that step with ``Q`` held constant and sets ``J`` for the NEXT step (held constant
+over its three RK3 substeps).
 
 :class:`Windkessel`: ``C dp_C/dt = Q - (p_C - p_distal) / R_d``, ``p = p_C + R_p Q``; for ``Q`` constant
 over ``dt``, exactly ``p_C <- p_inf + (p_C - p_inf) exp(-dt / (R_d C))``, ``p_inf = p_distal + R_d Q``
