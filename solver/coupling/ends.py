@@ -51,10 +51,13 @@ slower second mode): stable for ``dt R_0 / L_f < 2``, oscillating (sign flip eac
 Heart scale: the descending aorta ``L_f ~ rho 0.3 m / 3e-4 m^2 = 1e6 Pa s^2/m^3`` and ``R_p = 9.3e6``
 give ``dt < 0.2 s``: never binding. Measured in ``tests/solver/coupling/test_ends.py`` (uniform flow
 in a periodic-in-x/y box, both z faces open, a reservoir inlet plug and a Windkessel outlet plug):
-the fluid's ``Q_n`` follow the two-variable linear map ``(Q, p_C)`` (3.4e-6 relative in the first
-step), bounded and decaying at ``dt R_0 / L_f = 1.9``, growing at 2.1. With a velocity inlet (``Q``
-prescribed) the outlet is stable for any ``dt``: the upstream pressure equals the analytic
-Windkessel response one step late (1.3e-5 relative), ``(R_p + R_d) Q0`` after 20 ``R_d C``.
+the fluid's ``Q_n`` follow the two-variable linear map ``(Q, p_C)`` to 1e-9 with explicit
+viscosity, bounded and decaying at ``dt R_0 / L_f = 1.9``, growing at 2.1. With a velocity inlet
+(``Q`` prescribed) the outlet is stable for any ``dt``: the upstream pressure equals the analytic
+Windkessel response one step late to 1e-9, ``(R_p + R_d) Q0`` after 20 ``R_d C``. With
+Crank-Nicolson the solver's pressure update ``p += phi - beta L phi`` puts a uniform offset of
+1.25e-5 J (``nu = 3e-6``, ``dt = 1e-3``, 2 mm cells) on the pressure next to the open face, and the
+map agreement is 3.4e-6 relative: the fluid solver's, not the plug's.
 
 The plug resistance uses the velocity at the plug's points recorded after the last completed step
 (:meth:`PressurePlug.attach` registers the recording hook), so the steady state does not depend on

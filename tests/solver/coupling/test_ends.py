@@ -203,11 +203,12 @@ def test_lagged_resistance_bound_raises():
 def test_outlet_follows_the_windkessel_response():
     """Constant inflow Q0 (velocity inlet z-) into a column with a Windkessel outlet plug and an open
     z+ face: the upstream pressure is the analytic Windkessel response one step late (measured
-    1.3e-5 relative, a constant 0.0035 Pa offset) and reaches (R_p + R_d) Q0 after 20 time constants;
+    1e-12 relative with explicit viscosity; Crank-Nicolson's pressure update ``p += phi - beta L phi``
+    adds a uniform 1.25e-5 J offset next to the open face) and reaches (R_p + R_d) Q0 after 20 time constants;
     stable for any dt (Q is prescribed)."""
     W0 = 0.01
     box = _column(z={"z-": Inflow(W0), "z+": Open()})
-    fluid = _fluid(box)
+    fluid = _fluid(box, viscous="explicit")
     fluid.set_velocity(w=lambda x, y, z: W0 + 0.0 * z)
     Q0 = W0 * A * A
     R_p, R_d, C, p0 = 2e6, 1e8, 2.5e-10, 300.0  # R_d C = 0.025 s
@@ -226,8 +227,8 @@ def test_outlet_follows_the_windkessel_response():
     t = dt * np.arange(500)  # the pressure of step n is the Windkessel's at t_{n-1}
     analytic = R_p * Q0 + R_d * Q0 + (p0 - R_d * Q0) * np.exp(-t / tau)
     assert np.array(end.history["Q_m3_per_s"]) == pytest.approx(Q0, rel=1e-9)
-    np.testing.assert_allclose(p_up, analytic, rtol=3e-5)
-    assert p_up[-1] == pytest.approx((R_p + R_d) * Q0, rel=3e-5)
+    np.testing.assert_allclose(p_up, analytic, rtol=1e-9)
+    assert p_up[-1] == pytest.approx((R_p + R_d) * Q0, rel=1e-7)  # e^-20 left
     # without the lag the error is dt / tau = 4 % at the start
     assert abs(p_up[1] - analytic[2]) > 100 * abs(p_up[1] - analytic[1])
 
@@ -249,11 +250,11 @@ def _map(r_v, r_p, wk, p_v, L_f, dt, steps):
 def test_lagged_coupling_stability_edge(ratio, stable):
     """A reservoir inlet plug and a Windkessel outlet plug on a frictionless column, both z faces open:
     ``L_f dQ/dt = (p_v - R_v Q) - (p_C + R_p Q)`` with the ends lagged a step. The fluid follows the
-    map (3.4e-6 relative in the first step; 1.1e-4 of the largest Q after 40 steps at 1.9, 1.6e-3
-    relative at 2.1 where the map amplifies it); stable iff ``dt (R_v + R_p) / L_f < 2``: bounded
+    map to 1e-9 (explicit viscosity; with Crank-Nicolson 3.4e-6 relative in the first step, the
+    pressure offset of the outlet test); stable iff ``dt (R_v + R_p) / L_f < 2``: bounded
     at 1.9, growing at 2.1."""
     box = _column()
-    fluid = _fluid(box, energy_growth_abort=1e30)
+    fluid = _fluid(box, viscous="explicit", energy_growth_abort=1e30)
     dt, L_f = 1e-3, RHO * 0.032 / (A * A)
     r0 = ratio * L_f / dt
     r_v, r_p = 0.5 * r0, 0.5 * r0
@@ -268,7 +269,7 @@ def test_lagged_coupling_stability_edge(ratio, stable):
     fluid.advance(steps=40, dt=dt)
     q_in = np.array(inlet.history["Q_m3_per_s"])
     q_out = np.array(outlet.history["Q_m3_per_s"])
-    np.testing.assert_allclose(q_in, expected, rtol=5e-3, atol=1e-3 * np.abs(expected).max())
+    np.testing.assert_allclose(q_in, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
     np.testing.assert_allclose(q_out, q_in, rtol=1e-12)
     dev = np.abs(np.diff(q_in))
     if stable:
