@@ -32,12 +32,24 @@ scheme is position Verlet on ``X'' = -lam X`` (stable for ``dt sqrt(lam) < 2``),
 the dilatational motion that dominates ``lam_s`` for a large bulk modulus, so the bound is
 conservative there (measured below).
 
-Measured (this machine, 2 shared cores; see the tests for the small scene):
-(LV wall of left_heart(spacing_mm=5), 4 mm cells, base clamped; T_a ramped to 20 kPa in 10 ms)
-the estimate is 125 us at every bulk modulus (1000, 100, 50 kPa; the solid alone, with its bulk
-term: 79 us at 1 MPa); 1x and 2x it run 300 steps, 4x diverges (CFL, ~45 steps). Ejection (20 kPa in
-40 ms, 30 ms): flux out of the base disk / -dV/dt = 1.04 (partitioned coupling: 0.82), cavity
-118.7 -> 100.1 mL, tissue volume -0.13 % (1 MPa).
+Measured (this machine, 2 shared cores, load ~1):
+
+- 4 mm cells, LV wall of ``left_heart(spacing_mm=5)`` (1563 nodes, 5994 tets), base clamped, T_a
+  ramped to 20 kPa in 10 ms: the estimate is 125 us at every bulk modulus (1000, 100, 50 kPa; the
+  solid alone, with its bulk term: 79 us at 1 MPa); 1x and 2x it run 300 steps, 4x diverges (CFL,
+  ~45 steps). Ejection (20 kPa in 40 ms, 30 ms): flux out of the base-ring disk / -dV/dt = 1.04 (the
+  partitioned coupling: 0.82), cavity 118.7 -> 100.1 mL, tissue volume -0.13 % (1 MPa).
+- h = 2.5 mm, 38^3 cells (95 mm) around the LV wall of ``left_heart(spacing_mm=2.5)`` (10060 nodes,
+  47292 tets), T_a ramped to 40 kPa in 20 ms, 30 ms: estimate 67 us (r = 1.29). Bulk 1 MPa: stable
+  at 100 and 140 us (tissue volume -0.24 % at 40 kPa), diverges at 200 us (CFL at 18 ms); so
+  dt >= 2e-4 s is NOT reached at 2.5 mm at any bulk modulus tried (the limit is the fibre/tension
+  stiffness, not the bulk term). Bulk 100 and 50 kPa: a tet at the free apical ring (z ~ 10 mm)
+  inverts at 12.5 ms (T_a ~ 25 kPa) at every dt (100, 140, 200 us): physical, not the step (volume
+  change until then < 0.02 %); with 1 MPa a T_a of 20 kPa switched on at once inverts the same ring
+  in 1 ms, ramped it does not. Clamp the apical ring (as :mod:`solver.structure.solid` says).
+- Cost per fluid step at 38^3 (min of 5 x 4 steps): the fluid alone 11.7 ms, with the solid 49.8 ms:
+  the IB part 38 ms (MLS weights twice at 3 fields ~13 ms, interpolations ~10 ms, passive + active
+  forces ~10 ms, one spread a step ~3 ms).
 """
 
 from __future__ import annotations
@@ -103,6 +115,7 @@ class ImmersedSolid:
         self._active = False
         self.elastic_energy_J = 0.0
         self._u_old: list[np.ndarray] = []
+        self._grid: list[np.ndarray] = []
         self._fluid: FluidSolver | None = None
         self._alpha0 = 1.0
         self._ready_step = -1
@@ -145,6 +158,7 @@ class ImmersedSolid:
         self._fluid = fluid
         self._alpha0 = fluid.stepping.coefficients.alpha[0]
         self._u_old = [np.zeros(fluid.box.padded_shape) for _ in range(3)]
+        self._grid = [np.zeros(fluid.box.padded_shape) for _ in range(3)]
         self.sync()
         fluid.add_forcing(self)
         fluid.add_post_step(self._after_step)
@@ -202,11 +216,17 @@ class ImmersedSolid:
         self._F[self._fixed] = 0.0
 
     def __call__(self, stage: Substep) -> None:
+        # the force is held over the RK3 substeps: spread once a step into the cached grids, added in
+        # every substep (the IB's cost is dominated by the node loops, not by these grid additions)
         if stage.substep == 0:
             self._midpoint(stage.dt_substep_s / self._alpha0, stage.step, stage.time_s)
-        for c, (name, f) in enumerate(zip("uvw", (stage.fx, stage.fy, stage.fz), strict=True)):
-            np.copyto(self._val, self._F[:, c])
-            IK.spread(self._val, self._coef, self._idx[name], self._phi[name], f)
+            for c, name in enumerate("uvw"):
+                g = self._grid[c]
+                g.fill(0.0)
+                np.copyto(self._val, self._F[:, c])
+                IK.spread(self._val, self._coef, self._idx[name], self._phi[name], g)
+        for g, f in zip(self._grid, (stage.fx, stage.fy, stage.fz), strict=True):
+            f += g
 
     def _after_step(self, fluid: FluidSolver, step: int, time_s: float, dt_s: float) -> None:
         new = [fluid.padded[n] for n in "uvw"]
