@@ -142,6 +142,10 @@ class HeartValves:
         self.cusps = cusps
         self.meshes = meshes
         self.bodies = [PrescribedBody(m, c.motion) for m, c in zip(meshes, cusps, strict=True)]
+        self._ib_rows: list[tuple[int, int]] | None = None
+        self._ib_id = 0
+        self._ib_force: list[np.ndarray] = []
+        self._ib_scale = 0.0
 
     @staticmethod
     def _initial(q0: Any) -> list[float]:
@@ -169,9 +173,33 @@ class HeartValves:
                 raise InputError("A body's face forces must be (n_faces, 3).", field="face_forces_per_body")
             c.update(time_s, c.generalized_force(f))
 
+    def update_from_ib(self, ib: Any, time_s: float) -> None:
+        """:meth:`update` with the loads of the direct forcing: the reaction ``-rho F A h`` on every marker
+        (one per face) of the valve bodies in ``ib`` (:class:`solver.ib.ImmersedBoundary`, last RK
+        substep, as ``valve_in_root``'s ``fsi_loads="ib"``). The bodies are found in ``ib`` by identity."""
+        if self._ib_rows is None or self._ib_id != id(ib):
+            listed = [id(b) for b in ib.markers.bodies]
+            try:
+                rows = [ib.markers.ranges[listed.index(id(b))] for b in self.bodies]
+            except ValueError as err:
+                raise InputError("The valve bodies are not in this ImmersedBoundary.", field="ib") from err
+            self._ib_rows, self._ib_id = rows, id(ib)
+            self._ib_force = [np.zeros((hi - lo, 3)) for lo, hi in rows]
+            self._ib_scale = -self.fluid_density * float(np.cbrt(ib.box.cell_volume))
+        mk = ib.markers
+        for (s, e), buf in zip(self._ib_rows, self._ib_force, strict=True):
+            np.multiply(ib.marker_force[s:e], (self._ib_scale * mk.area[s:e])[:, None], out=buf)
+        self.update(time_s, self._ib_force)
+
     @property
-    def opening(self) -> dict[str, float]:
-        """Opening q of every leaflet at the end of the last update (0 closed, 1 fully open)."""
+    def opening(self) -> dict[str, np.ndarray]:
+        """Opening q of every leaflet at the end of the last update (0 closed, 1 fully open), per valve:
+        ``{"mitral": [anterior, posterior], "aortic": [cusp 0, 1, 2]}``."""
+        return {v: np.array([self.cusps[i].q for i in ids]) for v, ids in VALVES.items()}
+
+    @property
+    def opening_by_leaflet(self) -> dict[str, float]:
+        """The same by leaflet name (``NAMES``)."""
         return {n: c.q for n, c in zip(self.names, self.cusps, strict=True)}
 
     def nodes(self, time_s: float | None = None) -> list[np.ndarray]:

@@ -64,7 +64,8 @@ def run(valves, sign, dp_m, dp_a, duration, dt=DT, frozen=False):
     qs = np.empty((n, len(NAMES)))
     for i in range(n):
         valves.update(t0 + (i + 1) * dt, pressure_loads(valves, sign, dp_m, dp_a, frozen))
-        qs[i] = list(valves.opening.values())
+        op = valves.opening
+        qs[i] = np.concatenate([op["mitral"], op["aortic"]])
     return qs
 
 
