@@ -29,12 +29,12 @@ Ends (explicit, lagged coupling). :class:`OutletEnd` (axis along the flow, out o
 ``p_upstream - p_outside = p_WK(Q)`` with ``J = p_WK``; :class:`InletEnd` (axis into the atrium)
 holds ``p_outside + rise = p_LA side`` with ``rise = p_reservoir - R_v Q`` (flow into the atrium
 positive), i.e. ``J = -rise``. After each fluid step (post-step hook) the end measures ``Q`` of
-the step just taken (:meth:`PressurePlug.flux`, the staggered faces that cross the plug's mid
-section within the radius: a staircase of cell faces, so for a discretely divergence-free field
-and an impermeable tube it is the flux through any section of the tube; an immersed-boundary tube
-leaks a little, and the staircase of an oblique plug only approximates the disc), advances its
-0D model over that step with ``Q`` held constant and sets ``J`` for the NEXT step (held constant
-over its three RK3 substeps).
+the step just taken (:meth:`PressurePlug.flux`: the plug-weighted volume mean of ``u . a`` times
+``A``; for a discretely divergence-free field in an impermeable tube the flux through every
+section, exactly for an axis-aligned plug; a staircase of faces through the mid section was tried
+and dropped: for oblique vein plugs its jagged rim gave a uniform field's flux 20-33 % wrong at 3-6
+cells per radius, against 0.3-1.7 % for the volume mean), advances its 0D model over that step with
+``Q`` held constant and sets ``J`` for the NEXT step (held constant over its three RK3 substeps).
 
 :class:`Windkessel`: ``C dp_C/dt = Q - (p_C - p_distal) / R_d``, ``p = p_C + R_p Q``; for ``Q`` constant
 over ``dt``, exactly ``p_C <- p_inf + (p_C - p_inf) exp(-dt / (R_d C))``, ``p_inf = p_distal + R_d Q``
@@ -280,50 +280,14 @@ class PressurePlug:
         self._ubuf = [np.empty(len(i)) for i in self._idx]
         self._uprev = [np.zeros(len(i)) for i in self._idx]
         self._recorded = False
-        self._flux_setup()
+        self._fbuf = [np.empty(len(i)) for i in self._idx]
+        # flux: the w-weighted mean of each component over its points, times a_c and one area A
+        self._fwts = [self._wgt[c] * (self.axis[c] * self.area_m2 / self._wgt[c].sum()) if len(self._idx[c])
+                      else self._wgt[c] for c in range(3)]
         self.jump_Pa = 0.0
         self.resistance_Pa_s_per_m3 = 0.0
         self.sigma_per_s = 0.0
         self._g = 0.0
-
-    # ---- the mid-section faces ----------------------------------------------------------------
-    def _flux_setup(self) -> None:
-        """Faces between two cells on either side of ``s = 0`` with their centre within the radius;
-        weight ``+area`` if the ``+`` cell of the face is on the ``+a`` side, ``-area`` otherwise."""
-        box, c, a = self.box, self.centre, self.axis
-        n, hs = box.cells, box.spacing
-        reach = self._h_ramp + self.radius + max(hs)
-        idx, wts = [], []
-        for comp, name in enumerate(COMPONENTS):
-            axes = []
-            for ax in range(3):
-                x = box.padded_coordinates(name, ax)
-                if ax == comp:
-                    top = n[ax] if box.is_periodic(ax) else n[ax] - 1
-                    sel = np.arange(1, top + 1)
-                else:
-                    sel = np.arange(1, n[ax] + 1)
-                sel = sel[np.abs(x[sel] - c[ax]) <= reach]
-                axes.append((sel, x[sel]))
-            I, J, K = np.meshgrid(axes[0][0], axes[1][0], axes[2][0], indexing="ij")
-            X = np.stack(np.meshgrid(axes[0][1], axes[1][1], axes[2][1], indexing="ij"), axis=-1)
-            d = X - c
-            s = d @ a
-            half = 0.5 * hs[comp]
-            s_minus, s_plus = s - half * a[comp], s + half * a[comp]  # cell centres either side
-            rperp = np.linalg.norm(d - s[..., None] * a, axis=-1)
-            cross_up = (s_minus < 0.0) & (s_plus >= 0.0)
-            cross_down = (s_plus < 0.0) & (s_minus >= 0.0)
-            inside = rperp <= self.radius
-            area = box.cell_volume / hs[comp]
-            sign = np.where(cross_up, area, np.where(cross_down, -area, 0.0)) * inside
-            keep = sign != 0.0
-            idx.append(np.ravel_multi_index((I[keep], J[keep], K[keep]), box.padded_shape).astype(np.int64))
-            wts.append(sign[keep])
-        self._fidx, self._fwts = idx, wts
-        self._fbuf = [np.empty(len(i)) for i in idx]
-        if sum(len(i) for i in idx) == 0:
-            raise InputError("The plug's mid section crosses no cell face.", field="centre_m")
 
     # ---- parameters ---------------------------------------------------------------------------
     def set_jump(self, jump_Pa: float, resistance_Pa_s_per_m3: float = 0.0) -> None:
@@ -378,11 +342,16 @@ class PressurePlug:
 
     # ---- measurement --------------------------------------------------------------------------
     def flux(self, fluid: FluidSolver) -> float:
-        """Volume flux (m^3/s) along ``+axis`` through the faces crossing the plug's mid section."""
+        """Volume flux (m^3/s) along ``+axis``: ``A sum_c a_c <u_c>``, ``<u_c>`` the ``w``-weighted mean
+        of component c over its points in the plug, ``A`` = :attr:`area_m2`. For a divergence-free
+        field in an impermeable tube (no flow out through the cylinder's side) this is the flux through
+        every cross-section (each section's flux weighted by ``w``, whose samples sum to ``L / h``):
+        exact on the grid for an axis-aligned plug; for an oblique plug a uniform field's flux errs
+        like ``area_m2`` (measured 0.3-1.7 % for the vein plugs at 3-12 cells per radius)."""
         pad = fluid.padded
         q = 0.0
         for comp, name in enumerate(COMPONENTS):
-            idx = self._fidx[comp]
+            idx = self._idx[comp]
             if len(idx):
                 buf = self._fbuf[comp]
                 np.take(pad[name].reshape(-1), idx, out=buf)

@@ -102,3 +102,26 @@ def test_bad_inputs(heart):
     with pytest.raises(InputError) as e:
         plug_specs(None)  # type: ignore[arg-type]
     assert e.value.field == "heart"
+
+
+@pytest.mark.parametrize("cell_mm", [2.0, 1.0])
+def test_plugs_on_the_heart_box(heart, cell_mm):
+    """Every plug of ``plug_specs`` holds grid points on the heart's box; its discrete cross-section
+    and the flux of a uniform velocity U through it are within 2 % of pi R^2 and U.a pi R^2 (measured
+    0.25-1.6 % at 2 mm, 0.3-0.9 % at 1 mm; the oblique vein plugs, 3 and 6 cells per radius)."""
+    import types
+
+    from solver.coupling.ends import PressurePlug
+    from solver.grid import Box as Grid
+    from solver.grid import Open
+
+    L = heart.box.lengths_m
+    box = Grid(tuple(int(round(x / (cell_mm * 1e-3))) for x in L), tuple(L), {"z+": Open()})
+    U = np.array([0.3, -0.2, 0.5])
+    fake = types.SimpleNamespace(padded={c: np.full(box.padded_shape, U[i]) for i, c in enumerate("uvw")})
+    spec = plug_specs(heart)
+    for s in [*spec["veins"], spec["aorta"]]:
+        plug = PressurePlug(box, s["centre_m"], s["axis"], s["radius_m"], s["length_m"], 1060.0)
+        area = np.pi * s["radius_m"] ** 2
+        assert plug.area_m2 == pytest.approx(area, rel=0.02)
+        assert plug.flux(fake) == pytest.approx(float(U @ s["axis"]) * area, rel=0.02)  # type: ignore[arg-type]
