@@ -276,3 +276,21 @@ def test_lagged_coupling_stability_edge(ratio, stable):
         assert dev[-10:].max() < 0.2 * dev[:10].max()
     else:
         assert dev[-10:].max() > 10.0 * dev[:10].max()
+
+
+def test_end_state_restores_the_next_jump():
+    """A restart from ``state()`` continues with the same jump and the same 0D trajectory."""
+    box = _column()
+    plug = PressurePlug(box, (A / 2, A / 2, 0.024), (0, 0, 1), 0.02, 0.008, RHO)
+    end = OutletEnd(plug, Windkessel(2e6, 2.5e-10, 1e8, 0.0, 300.0))
+    end.windkessel.advance(0.01, 1e-6)
+    plug.set_jump(end.windkessel.pressure(1e-6))
+    s = end.state()
+    first = [end.windkessel.advance(1e-3, 1e-6) for _ in range(5)]
+    end.restore(s)
+    assert plug.jump_Pa == s["jump_Pa"]
+    assert [end.windkessel.advance(1e-3, 1e-6) for _ in range(5)] == first
+    inlet = InletEnd(PressurePlug(box, (A / 2, A / 2, 0.008), (0, 0, 1), 0.02, 0.008, RHO),
+                     VenousReservoir(1000.0, 1e6))
+    inlet.restore({"p_Pa": 900.0, "jump_Pa": -900.0})
+    assert inlet.reservoir.p == 900.0 and inlet.plug.jump_Pa == -900.0
