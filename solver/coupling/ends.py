@@ -48,16 +48,18 @@ depend on ``Q_n`` within the step (``R_0 = R_p`` of the Windkessel plus ``R_v`` 
 summed over the ends the column sees), so ``L_f (Q_{n+1} - Q_n) / dt = ... - R_0 Q_n``: the
 amplification factor is ``1 - dt R_0 / L_f`` (the compliance pressure, exact exponential, is a
 slower second mode): stable for ``dt R_0 / L_f < 2``, oscillating (sign flip each step) above 1.
-Heart scale: the descending aorta ``L_f ~ rho 0.3 m / 3e-4 m^2 = 1e6 Pa s^2/m^3`` and ``R_p = 9.3e6``
-give ``dt < 0.2 s``: never binding. Measured in ``tests/solver/coupling/test_ends.py`` (uniform flow
-in a periodic-in-x/y box, both z faces open, a reservoir inlet plug and a Windkessel outlet plug):
-the fluid's ``Q_n`` follow the two-variable linear map ``(Q, p_C)`` to 1e-9 with explicit
-viscosity, bounded and decaying at ``dt R_0 / L_f = 1.9``, growing at 2.1. With a velocity inlet
-(``Q`` prescribed) the outlet is stable for any ``dt``: the upstream pressure equals the analytic
-Windkessel response one step late to 1e-9, ``(R_p + R_d) Q0`` after 20 ``R_d C``. With
-Crank-Nicolson the solver's pressure update ``p += phi - beta L phi`` puts a uniform offset of
-1.25e-5 J (``nu = 3e-6``, ``dt = 1e-3``, 2 mm cells) on the pressure next to the open face, and the
-map agreement is 3.4e-6 relative: the fluid solver's, not the plug's.
+Heart scale: the aorta alone (``L_f >= rho 0.1 m / 3.1e-4 m^2 = 3.4e5 Pa s^2/m^3``) with ``R_p =
+9.3e6`` gives ``dt < 0.07 s``, a 12 mm vein tube (``1.1e5``) with a quarter of the 0D venous
+resistance each (``4 x 1.6e6``) ``dt < 0.035 s``: not binding for the fluid's steps (a stiff
+structure in the loop, e.g. a closed atrium's wall, is not covered by this estimate). Measured in
+``tests/solver/coupling/test_ends.py`` (uniform flow in a periodic-in-x/y box, both z faces open, a
+reservoir inlet plug and a Windkessel outlet plug): the fluid's ``Q_n`` follow the two-variable
+linear map ``(Q, p_C)`` to 1e-9 with explicit viscosity, bounded and decaying at ``dt R_0 / L_f =
+1.9``, growing at 2.1. With a velocity inlet (``Q`` prescribed) the outlet is stable for any ``dt``:
+the upstream pressure equals the analytic Windkessel response one step late to 1e-9, ``(R_p + R_d)
+Q0`` after 20 ``R_d C``. With Crank-Nicolson the solver's pressure update ``p += phi - beta L phi``
+puts a uniform offset of 1.25e-5 J (``nu = 3e-6``, ``dt = 1e-3``, 2 mm cells) on the pressure next
+to the open face, and the map agreement is 3.4e-6 relative: the fluid solver's, not the plug's.
 
 The plug resistance uses the velocity at the plug's points recorded after the last completed step
 (:meth:`PressurePlug.attach` registers the recording hook), so the steady state does not depend on
@@ -72,7 +74,7 @@ drag flattens the profile inside it (Brinkman layer ``sqrt(nu / sigma)`` below t
 adding wall friction. Choose ``sigma`` small against ``nu / a^2`` (long plugs) where that matters.
 
 Not the paper's: the paper (AFiD) drives its inflow by prescribed velocity; the plugs are ours.
-A plug must not straddle a periodic seam of the box; the flux section uses interior faces only.
+A plug must not straddle a periodic seam of the box (its points are not wrapped).
 """
 
 from __future__ import annotations
