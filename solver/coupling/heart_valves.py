@@ -28,8 +28,11 @@ leaflet meshes): forward 4 mmHg (mitral) / 15 mmHg (aortic) opens the anterior /
 fully in 11.8 / 8.3 ms and the cusps in 4.5 ms; the reverse closes them in 11.1 / 6.6 / 3.5 ms; with
 loads on the closed shape the static opening is ``dp / (p_open stiffness_scale)`` to 1e-4. Geometric
 orifice areas (annulus fractions): mitral 0.016 closed, 0.676 open; normal aortic 0.042 closed (the
-valve level's coaptation gap), 1.0 open. Not measured: the 3D coupled opening in the heart (no smoke run
-here), the mitral added inertia and damping (the aortic cusp's estimates are used).
+valve level's coaptation gap), 1.0 open. 3D smoke run (real fluid and IB, 5 mm cells, rigid LA and LV,
+a body force of 50 m/s^2 pushing the atrium's blood towards the ventricle, loads by
+:meth:`HeartValves.update_from_ib`): after 32 ms q = 0.21 posterior, 0.027 anterior (the anterior's load
+is a fifth of the posterior's), aortic <= 0.006. Not measured: the mitral leaflets' own added inertia and
+damping (the aortic cusp's estimates are used), a whole beat.
 
 Use with the fluid (one post-step hook)::
 

@@ -159,3 +159,50 @@ def test_bodies_and_band(heart, box):
         v.update(1e-3, [np.zeros((1, 3))] * 5)
     with pytest.raises(InputError):
         HeartValves(heart, Case(), box, q0=[0.0, 0.0])
+
+
+def test_smoke_3d_forward_push_opens_mitral(heart):
+    """The real fluid and IB at 5 mm: a body force pushing the blood of the atrium towards the ventricle
+    (LA and LV walls rigid, the veins open to the bath) opens the mitral valve through the direct-forcing
+    reaction. Measured (2.5 mm leaflet meshes, 5 mm cells, 32 ms): q posterior 0.21, anterior 0.027 (its
+    load is a fifth of the posterior's: it lies along the curtain), aortic cusps <= 0.006."""
+    from solver.fluid import FluidParameters, FluidSolver, TimeStepping
+    from solver.geometry.mitral_motion import mitral_frame
+    from solver.ib import ImmersedBoundary, RigidBody
+
+    h = 5e-3
+    cells = tuple(int(round(length / h)) for length in heart.box.lengths_m)
+    box = Box(cells, tuple(c * h for c in cells))
+    valves = HeartValves(heart, Case(), box, 1060.0)
+    fluid = FluidSolver(box, FluidParameters(kinematic_viscosity_m2_per_s=2e-4, density_kg_per_m3=1060.0),
+                        TimeStepping(viscous="explicit", cfl=0.5, dt_max_s=2.5e-4, advection="upwind3"),
+                        threads=1, planner_effort="FFTW_ESTIMATE")
+    c, n, _, _, _ = mitral_frame(heart)
+    masks = []
+    for name in "uvw":
+        grid = np.meshgrid(*(box.padded_coordinates(name, a) for a in range(3)), indexing="ij")
+        X = np.stack(grid, axis=-1) - c
+        hgt = X @ n
+        rad = np.linalg.norm(X - hgt[..., None] * n, axis=-1)
+        masks.append((rad < 22e-3) & (hgt > 2 * h) & (hgt < 45e-3))  # the atrium above the annulus
+    push = -50.0 * n  # m/s^2: rho g L ~ 2 kPa over the atrium's height
+
+    def forcing(stage):
+        for m, f, g in zip(masks, (stage.fx, stage.fy, stage.fz), push, strict=True):
+            f[m] += g
+
+    fluid.add_forcing(forcing)
+    walls = [RigidBody(heart.lv_endocardium), RigidBody(heart.la_endocardium)]
+    ib = ImmersedBoundary(box, [*walls, *valves.bodies], iterations=2, density_kg_per_m3=1060.0)
+    ib.attach(fluid, scheme="predictor")
+    fluid.add_post_step(lambda fl, step, t, dt: valves.update_from_ib(ib, t))
+    a0 = valves.geometric_orifice_areas()["mitral"]
+    q_mitral = []
+    for _ in range(4):
+        fluid.advance(duration=8e-3)
+        q_mitral.append(valves.opening["mitral"].copy())
+    q = np.array(q_mitral)
+    assert np.all(np.diff(q, axis=0) > 0.0), f"the mitral leaflets open steadily: {np.round(q, 3)}"
+    assert q[-1, 1] > 0.15 and q[-1, 0] > 0.01, f"mitral opening after 32 ms {np.round(q[-1], 3)}"
+    assert valves.opening["aortic"].max() < 0.05
+    assert valves.geometric_orifice_areas()["mitral"] > 2.0 * a0
