@@ -16,12 +16,16 @@ the descending aorta's centreline, axis along the flow (out of the aorta, the ce
 tangent), radius the descending radius, length 12 mm centred 7.5 mm upstream of the outlet ring
 (inside its last 15 mm).
 
-Checks (InputError): the tubes stay inside the box (with its margin) and keep a clearance from the
-LA (its nodes away from the ring), the LV wall (myocardium nodes) and the aorta (nodes) of at least
-half the vein radius. Measured at the defaults (spacing 4 mm, 12 mm tubes): clearances LA 4.9 mm
-(the first ring off the hole, about an edge), LV wall 23.8 mm, aorta 22.7 mm; the two veins at
-azimuth 120 and 240 deg end 4.1 mm from the x- face of the box (the margin is 3 mm), so tubes
-longer than about 13 mm leave the box there. Not the paper's: the
+Checks (InputError): the tubes stay inside the box (with its margin); no atrial node (off the vein
+holes) lies inside a tube or within the LA wall thickness of its side above the ring, and no tube
+node lies inside the atrium (winding number of the capped LA surface); the LV wall
+(myocardium nodes) and the aorta (nodes) keep at least half the vein radius from every tube node
+(k-d tree distances; the winding number makes ``vein_tubes`` take 5.7 s at 1 mm spacing, load 1,
+0.04 s at 4 mm). Measured at the defaults (12 mm tubes, spacing 4 / 2 / 1 mm): the tube nodes
+more than 3 mm out keep 4.9 / 4.1 / 4.0 mm from the atrium's nodes, every tube node 22.2 mm from
+the LV wall and 21.6 mm from the aorta; the two veins at azimuth 120 and 240 deg end 4.1 mm from the
+x- face of the box (the margin is 3 mm), so tubes longer than about 13 mm leave the box there.
+Not the paper's: the
 paper's veins are not described; straight tubes along the inlet normals are our choice.
 """
 
@@ -32,7 +36,7 @@ import math
 import numpy as np
 
 from solver.errors import InputError
-from solver.geometry.left_heart import LeftHeart
+from solver.geometry.left_heart import LeftHeart, cap_holes
 from solver.structure.mesh import TriangleMesh, face_geometry, grid_surface
 
 #: Outlet plug: length and distance of its centre upstream of the aortic outlet ring (mm).
@@ -42,12 +46,25 @@ VEIN_PLUG_LENGTH_MM = 6.0
 
 
 def _min_distance(a: np.ndarray, b: np.ndarray) -> float:
-    """Smallest distance between two point sets (chunked)."""
-    best = math.inf
-    for k in range(0, len(a), 256):
-        d = np.linalg.norm(a[k:k + 256, None, :] - b[None, :, :], axis=2)
-        best = min(best, float(d.min()))
-    return best
+    """Smallest distance between two point sets (k-d tree of ``b``)."""
+    from scipy.spatial import cKDTree
+
+    return float(cKDTree(b).query(a, k=1)[0].min())
+
+
+def _winding(points: np.ndarray, mesh: TriangleMesh) -> np.ndarray:
+    """Generalised winding number of points about a closed triangle mesh (Van Oosterom-Strackee)."""
+    x = mesh.nodes[mesh.faces]
+    out = np.zeros(len(points))
+    for k in range(0, len(points), 64):
+        q = points[k:k + 64, None]
+        a, b, c = x[None, :, 0] - q, x[None, :, 1] - q, x[None, :, 2] - q
+        la, lb, lc = (np.linalg.norm(v, axis=2) for v in (a, b, c))
+        num = np.einsum("pfi,pfi->pf", a, np.cross(b, c))
+        den = (la * lb * lc + np.einsum("pfi,pfi->pf", a, b) * lc + np.einsum("pfi,pfi->pf", b, c) * la
+               + np.einsum("pfi,pfi->pf", c, a) * lb)
+        out[k:k + 64] = np.arctan2(num, den).sum(axis=1) / (2 * np.pi)
+    return out
 
 
 def _check_length(length_mm: float) -> float:
@@ -69,11 +86,13 @@ def vein_tubes(heart: LeftHeart, length_mm: float = 12.0) -> list[TriangleMesh]:
     hi = np.asarray(box.origin_m) + np.asarray(box.lengths_m) - box.margin_m
     others = {"LV wall": 1e-3 * heart.myocardium.points, "aorta": heart.aorta.nodes}
     clearance = 0.5 * inl.radius_m
+    r_pv, gap = float(inl.radius_m), float(heart.la_wall_thickness_m)
     tubes = []
     in_ring = np.zeros(len(la), dtype=bool)
     for ring in inl.rings:
         in_ring[ring] = True
     la_off = la[~in_ring]
+    la_closed = cap_holes(heart.la_endocardium, [heart.coupling.mitral_ring_la, *inl.rings])
     for k, ring in enumerate(inl.rings):
         pts = la[ring]
         d = -np.asarray(inl.inward_normals[k], dtype=float)
@@ -94,7 +113,16 @@ def vein_tubes(heart: LeftHeart, length_mm: float = 12.0) -> list[TriangleMesh]:
             raise InputError(f"Pulmonary vein {k} leaves the box (with the margin); shorten it.",
                              field="length_mm")
         outer = grid[:, 1:].reshape(-1, 3)
-        if _min_distance(outer, la_off) < clearance:
+        # the atrium: no node of it (off the vein holes) inside the tube, nor within the LA wall
+        # thickness of the tube's side above the ring (the ring's highest point along d)
+        c0 = pts.mean(axis=0)
+        s_ring = (pts - c0) @ d
+        rel = la_off - c0
+        s_la = rel @ d
+        rad = np.linalg.norm(rel - s_la[:, None] * d, axis=1)
+        inside = (rad < r_pv) & (s_la > s_ring.min()) & (s_la < L)
+        beside = (rad < r_pv + gap) & (s_la > s_ring.max()) & (s_la < L + gap)
+        if inside.any() or beside.any() or (np.abs(_winding(outer, la_closed)) > 0.5).any():
             raise InputError(f"Pulmonary vein {k} runs into the atrium.", field="pv_polar_deg")
         for name, nodes in others.items():
             if _min_distance(outer, nodes) < clearance:

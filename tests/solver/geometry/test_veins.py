@@ -16,11 +16,18 @@ def heart():
     return left_heart(LeftHeartParameters(), spacing_mm=4.0)
 
 
+@pytest.fixture(scope="module")
+def heart2():
+    return left_heart(LeftHeartParameters(), spacing_mm=2.0)
+
+
 def _dmin(a, b):
-    return float(np.linalg.norm(a[:, None] - b[None], axis=2).min())
+    return min(float(np.linalg.norm(a[k:k + 64, None] - b[None], axis=2).min()) for k in range(0, len(a), 64))
 
 
-def test_tubes_join_the_rings_and_stay_clear(heart):
+@pytest.mark.parametrize("which", ["heart", "heart2"])
+def test_tubes_join_the_rings_and_stay_clear(which, request):
+    heart = request.getfixturevalue(which)
     tubes = vein_tubes(heart)
     inl = heart.pulmonary_inlets
     la = heart.la_endocardium.nodes
@@ -46,11 +53,16 @@ def test_tubes_join_the_rings_and_stay_clear(heart):
         assert float((x @ d).max()) == pytest.approx(0.012, abs=2e-3)
         # inside the box with its margin
         assert (t.nodes >= lo).all() and (t.nodes <= hi).all()
-        # clearances (measured 4.9 / 23.8 / 22.7 mm at least)
-        outer = grid[:, 1:].reshape(-1, 3)
-        assert _dmin(outer, la[off]) > 4e-3
-        assert _dmin(outer, 1e-3 * heart.myocardium.points) > 20e-3
-        assert _dmin(outer, heart.aorta.nodes) > 20e-3
+        # clearances (measured 4.9 / 22.2 / 21.6 mm at least at 4 mm spacing)
+        far = t.nodes[(t.nodes - c) @ d > 3e-3]
+        assert _dmin(far, la[off]) > 3.5e-3
+        assert _dmin(t.nodes, 1e-3 * heart.myocardium.points) > 20e-3
+        assert _dmin(t.nodes, heart.aorta.nodes) > 20e-3
+        # no atrial node inside the tube
+        rel = la[off] - c
+        s = rel @ d
+        rad = np.linalg.norm(rel - s[:, None] * d, axis=1)
+        assert not ((rad < inl.radius_m) & (s > 1e-3) & (s < 0.012)).any()
         # normals out of the lumen
         _, nrm, _ = face_geometry(t.nodes, t.faces)
         cen = t.nodes[t.faces].mean(axis=1) - c
@@ -125,3 +137,14 @@ def test_plugs_on_the_heart_box(heart, cell_mm):
         area = np.pi * s["radius_m"] ** 2
         assert plug.area_m2 == pytest.approx(area, rel=0.02)
         assert plug.flux(fake) == pytest.approx(float(U @ s["axis"]) * area, rel=0.02)  # type: ignore[arg-type]
+
+
+def test_a_tube_into_the_atrium_is_refused(heart):
+    """Tubes turned inwards (the inward normals flipped) would run through the atrium."""
+    from dataclasses import replace
+
+    inl = heart.pulmonary_inlets
+    bad = replace(heart, pulmonary_inlets=replace(inl, inward_normals=-inl.inward_normals))
+    with pytest.raises(InputError) as e:
+        vein_tubes(bad)
+    assert e.value.field == "pv_polar_deg"
