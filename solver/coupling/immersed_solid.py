@@ -22,23 +22,26 @@ here the nodal forces are spread at the nodes, so the mesh should not be coarser
 (a node per cell or more) or the fluid leaks between the nodes.
 
 Stability. The force is explicit in X, so the step is limited by the solid's stiffness acting on the
-mass of the fluid it is spread onto. With ``lam_s`` the solid's own bound of ``lam_max(M_s^-1 K)``
-(:meth:`TetSolid.stable_time_step`, node masses ``m_i``): ``K <= lam_s M_s``, and the grid operator
-``(rho h^3)^-1 S K I <= lam_s (rho h^3)^-1 S M_s I`` whose largest eigenvalue is at most (Gershgorin)
-``r = max_g sum_i m_i |phi_i(g)| sum_q |phi_i(q)| / (rho h^3)``, the solid mass spread per grid point
-over the fluid's (r ~ rho_s / rho ~ 1 for a mesh finer than the grid inside the tissue). The midpoint
-scheme is position Verlet on ``X'' = -lam X`` (stable for ``dt sqrt(lam) < 2``), so
-``time_step_estimate(safety) = safety * 2 / sqrt(lam_s r)``. The incompressible fluid removes most of
-the dilatational motion that dominates ``lam_s`` for a large bulk modulus, so the bound is
-conservative there (measured below).
+mass of the fluid it is spread onto. The solid's element bounds (:mod:`solver.structure.solid_kernels`)
+give ``K_e <= lam_e M_e`` with ``lam_e m_e = V0_e A_e gamma_e``, so ``K <= D`` with the diagonal node
+stiffness ``k_i = sum_{e ni i} V0_e A_e gamma_e`` (N/m), and the grid operator ``(rho h^3)^-1 S K I
+<= (rho h^3)^-1 S D I``, whose largest eigenvalue is at most (Gershgorin, per velocity component)
+``lam = max_g sum_i k_i |phi_i(g)| sum_q |phi_i(q)| / (rho h^3)``: the node stiffnesses spread onto
+the grid. The bulk term (kappa) is left out of ``A_e``: the incompressible fluid carries the
+dilatation (with it, the 1 MPa default would give a bound ~4x tighter than what is measured stable).
+The midpoint scheme is position Verlet on ``X'' = -lam X`` (stable for ``dt sqrt(lam) < 2``), so
+``time_step_estimate(safety) = safety * 2 / sqrt(lam)``. Evaluate it at rest: under contraction the
+Fung exponential of the most strained elements drives it far below the measured limit (2.5 mm,
+40 kPa: 10 us against a measured stable 140 us).
 
 Measured (this machine, 2 shared cores, load ~1):
 
 - 4 mm cells, LV wall of ``left_heart(spacing_mm=5)`` (1563 nodes, 5994 tets), base clamped, T_a
-  ramped to 20 kPa in 10 ms: the estimate is 125 us at every bulk modulus (1000, 100, 50 kPa; the
-  solid alone, with its bulk term: 79 us at 1 MPa); 1x and 2x it run 300 steps, 4x diverges (CFL,
-  ~45 steps). Ejection (20 kPa in 40 ms, 30 ms): flux out of the base-ring disk / -dV/dt = 1.04 (the
-  partitioned coupling: 0.82), cavity 118.7 -> 100.1 mL, tissue volume -0.13 % (1 MPa).
+  ramped to 20 kPa in 10 ms: the estimate at rest is 231 us at every bulk modulus (1000, 50 kPa; the
+  solid's own explicit limit, with its bulk term, 79 us at 1 MPa); 1x runs 300 steps, 1.5x diverges
+  at step 245 (~15 kPa), 2x at 60, 4x at 5 (CFL). Ejection (20 kPa in 40 ms, 30 ms at the
+  estimate): flux out of the base-ring disk / -dV/dt = 1.04 (the partitioned coupling: 0.82),
+  cavity 118.7 -> 100.2 mL, tissue volume -0.13 % (1 MPa).
 - h = 2.5 mm, 38^3 cells (95 mm) around the LV wall of ``left_heart(spacing_mm=2.5)`` (10060 nodes,
   47292 tets), T_a ramped to 40 kPa in 20 ms, 30 ms: estimate 67 us (r = 1.29). Bulk 1 MPa: stable
   at 100 and 140 us (tissue volume -0.24 % at 40 kPa), diverges at 200 us (CFL at 18 ms); so
@@ -266,31 +269,42 @@ class ImmersedSolid:
             r = max(r, float(grid.max()))
         return r
 
-    def solid_stiffness_bound(self, volumetric: bool = False) -> float:
-        """``lam_s`` (1/s^2), the solid's element-by-element bound of ``lam_max(M_s^-1 K)`` at the
-        current positions and tension (:mod:`solver.structure.solid_kernels`); ``volumetric=False``
-        (the estimate's) leaves out the bulk-modulus term, which the incompressible fluid carries."""
+    def stiffness_bound(self) -> float:
+        """``lam`` (1/s^2): a bound of the largest eigenvalue of the IB's explicit force operator
+        ``(rho h^3)^-1 S K I`` at the current positions and tension (module docstring): the node
+        stiffnesses ``k_i = sum_{e ni i} V0_e A_e gamma_e`` of the solid's element bounds (without
+        the bulk term, which the incompressible fluid carries) spread onto the grid, the largest."""
         sol = self.solid
         p = sol._p.copy()
-        if not volumetric:
-            p[4] = 0.0
+        p[4] = 0.0
         ta = self._ta_Pa if self._active else self._no_ta
         stats = np.zeros(3)
+        bw = np.zeros((sol.n_tets, 3))
         SK.solid_forces(sol.x, sol.tets, sol._grads, sol.volume0_m3, sol._gamma, sol.fibres, p,
                         sol.material.density_kg_per_m3, 1, ta, 0, sol._vn0, np.zeros(sol.n_nodes),
-                        np.zeros((sol.n_tets, 3, 3)), np.zeros((sol.n_tets, 3)), 1, np.zeros_like(sol.x),
-                        stats)
-        return float(stats[2])
+                        np.zeros((sol.n_tets, 3, 3)), bw, 1, np.zeros_like(sol.x), stats)
+        k = np.zeros(sol.n_nodes)
+        np.add.at(k, sol.tets.reshape(-1), np.repeat(sol.volume0_m3 * bw[:, 0] * sol._gamma, 4))
+        k[sol.clamped] = 0.0
+        lam = 0.0
+        grid = np.zeros(self.box.padded_shape)
+        for f in "uvw":
+            IK.mls_weights(sol.x, self._origin, self._h, self._cells, self._off[f], self._per, self._idx[f],
+                           self._phi[f], self._dphi, False)
+            aphi = np.abs(self._phi[f])
+            grid.fill(0.0)
+            IK.spread(k * aphi.sum(axis=1), self._coef, self._idx[f], aphi, grid)
+            lam = max(lam, float(grid.max()))
+        return lam
 
     def time_step_estimate(self, safety: float = 0.5) -> float:
-        """``safety * 2 / sqrt(lam_s r)`` (module docstring): ``lam_s`` the solid's stiffness bound
-        without its bulk term at the current positions and tension (:meth:`solid_stiffness_bound`),
-        ``r`` :meth:`mass_ratio` (the grid mass rho h^3)."""
+        """``safety * 2 / sqrt(lam)``, ``lam`` :meth:`stiffness_bound` at the current positions and
+        tension (a callable tension evaluated at ``solid.time_s``)."""
         if not (math.isfinite(safety) and safety > 0.0):
             raise InputError("safety must be positive.", field="safety")
         if self._tension_fn is not None:
             self._store_tension(self._tension_fn(self.solid.time_s))
-        lam = self.solid_stiffness_bound() * self.mass_ratio()
+        lam = self.stiffness_bound()
         if not math.isfinite(lam):
             raise SolverDiverged("The myocardium's stiffness bound is not finite.", time_s=self.solid.time_s,
                                  cause="nan")

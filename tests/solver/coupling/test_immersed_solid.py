@@ -100,17 +100,18 @@ def test_contraction_ejects_through_the_base(heart):
 
 @pytest.mark.parametrize("factor, stable", [(1.0, True), (4.0, False)])
 def test_time_step_estimate_is_stable_and_four_times_it_diverges(heart, factor, stable):
-    # T_a ramped to 20 kPa over 10 ms; measured: 1x and 2x the estimate (125 us) run 300 steps, 4x
-    # diverges (cause "cfl", ~45 steps); the same at bulk moduli of 100 and 50 kPa (2x inverts ~60 ms)
+    # T_a ramped to 20 kPa over 10 ms, the estimate at rest (231 us; the solid's own explicit limit
+    # with its bulk term: 79 us): measured 1x runs 300 steps (69 ms), 1.5x diverges at step 245 (the
+    # stiffening under tension), 2x at 60, 4x at 5 (cause "cfl"); the same at a bulk modulus of 50 kPa
     fluid, solid, ib = scene(heart, tension=lambda t: 20.0 * min(t / 0.01, 1.0))
     dt = factor * ib.time_step_estimate()
-    assert 1e-4 < dt / factor < 1.6e-4  # measured 125 us (the solid alone, with its bulk term: 79 us)
+    assert 2e-4 < dt / factor < 2.6e-4
     if stable:
         fluid.advance(steps=150, dt=dt)
-        assert np.isfinite(solid.x).all() and fluid.diagnostics().max_velocity < 5.0  # measured 3.2
+        assert np.isfinite(solid.x).all() and fluid.diagnostics().max_velocity < 5.0  # measured 3.0
     else:
         with pytest.raises(SolverDiverged):
-            fluid.advance(steps=150, dt=dt)
+            fluid.advance(steps=40, dt=dt)
 
 
 def test_spread_force_is_the_sum_of_the_nodal_forces(heart):
