@@ -43,13 +43,16 @@ Measured (this machine, 2 shared cores, load ~1):
   estimate): flux out of the base-ring disk / -dV/dt = 1.04 (the partitioned coupling: 0.82),
   cavity 118.7 -> 100.2 mL, tissue volume -0.13 % (1 MPa).
 - h = 2.5 mm, 38^3 cells (95 mm) around the LV wall of ``left_heart(spacing_mm=2.5)`` (10060 nodes,
-  47292 tets), T_a ramped to 40 kPa in 20 ms, 30 ms: estimate 67 us (r = 1.29). Bulk 1 MPa: stable
-  at 100 and 140 us (tissue volume -0.24 % at 40 kPa), diverges at 200 us (CFL at 18 ms); so
-  dt >= 2e-4 s is NOT reached at 2.5 mm at any bulk modulus tried (the limit is the fibre/tension
-  stiffness, not the bulk term). Bulk 100 and 50 kPa: a tet at the free apical ring (z ~ 10 mm)
-  inverts at 12.5 ms (T_a ~ 25 kPa) at every dt (100, 140, 200 us): physical, not the step (volume
-  change until then < 0.02 %); with 1 MPa a T_a of 20 kPa switched on at once inverts the same ring
-  in 1 ms, ramped it does not. Clamp the apical ring (as :mod:`solver.structure.solid` says).
+  47292 tets, base clamped), T_a ramped over 20 ms and held, 30 ms: the estimate at rest is 112 us.
+  T_a = 20 kPa: bulk 1000 and 100 kPa stable at 170, 200 and 250 us; 50 kPa stable at 200 us,
+  diverges at 250 us (step 115). T_a = 40 kPa, bulk 1 MPa: stable at 100 and 140 us, diverges at
+  160 us (26.7 ms), 180 us and 200 us (~18 ms). So dt = 2e-4 s at 2.5 mm holds up to T_a ~ 20-30
+  kPa for bulk >= 50 kPa, not at 40 kPa (the limit is the fibre/tension stiffness, not the bulk
+  term). Tissue volume change at 30 ms: 20 kPa: -0.04 % (1 MPa), -0.13 % (100 kPa), -0.25 %
+  (50 kPa); 40 kPa: -0.24 % (1 MPa), while at 100 and 50 kPa a tet at the free apical ring (z ~ 10
+  mm) inverts at 12.5 ms (T_a ~ 25 kPa) at every dt (100, 140, 200 us): physical, not the step.
+  Clamping the apical ring too (z = 5 mm, 406 nodes clamped in all) moves it: 50 kPa inverts at
+  10.5 ms in the tets at the clamped ring, and 1 MPa under 40 kPa diverges already at 140 us.
 - Cost per fluid step at 38^3 (min of 5 x 4 steps): the fluid alone 11.7 ms, with the solid 49.8 ms:
   the IB part 38 ms (MLS weights twice at 3 fields ~13 ms, interpolations ~10 ms, passive + active
   forces ~10 ms, one spread a step ~3 ms).
