@@ -255,23 +255,6 @@ class ImmersedSolid:
         self._ready_step = step + 1
 
     # ---- diagnostics --------------------------------------------------------------------------
-    def mass_ratio(self) -> float:
-        """``r = max_g sum_i m_i |phi_i(g)| sum_q |phi_i(q)| / (rho h^3)`` over the free nodes at the
-        current positions (module docstring): the solid mass spread per grid point over the fluid's."""
-        sol = self.solid
-        free = ~sol.clamped
-        r = 0.0
-        grid = np.zeros(self.box.padded_shape)
-        for f in "uvw":
-            IK.mls_weights(sol.x, self._origin, self._h, self._cells, self._off[f], self._per, self._idx[f],
-                           self._phi[f], self._dphi, False)
-            aphi = np.abs(self._phi[f])
-            w = np.where(free, sol.mass_kg * aphi.sum(axis=1), 0.0)
-            grid.fill(0.0)
-            IK.spread(w, self._coef, self._idx[f], aphi, grid)
-            r = max(r, float(grid.max()))
-        return r
-
     def stiffness_bound(self) -> float:
         """``lam`` (1/s^2): a bound of the largest eigenvalue of the IB's explicit force operator
         ``(rho h^3)^-1 S K I`` at the current positions and tension (module docstring): the node
@@ -291,12 +274,13 @@ class ImmersedSolid:
         k[sol.clamped] = 0.0
         lam = 0.0
         grid = np.zeros(self.box.padded_shape)
+        idx, phi = np.zeros_like(self._idx["u"]), np.zeros_like(self._phi["u"])  # (the step's kept)
         for f in "uvw":
-            IK.mls_weights(sol.x, self._origin, self._h, self._cells, self._off[f], self._per, self._idx[f],
-                           self._phi[f], self._dphi, False)
-            aphi = np.abs(self._phi[f])
+            IK.mls_weights(sol.x, self._origin, self._h, self._cells, self._off[f], self._per, idx, phi,
+                           self._dphi, False)
+            aphi = np.abs(phi)
             grid.fill(0.0)
-            IK.spread(k * aphi.sum(axis=1), self._coef, self._idx[f], aphi, grid)
+            IK.spread(k * aphi.sum(axis=1), self._coef, idx, aphi, grid)
             lam = max(lam, float(grid.max()))
         return lam
 
