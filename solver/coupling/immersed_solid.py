@@ -19,7 +19,8 @@ solid's nodal force (N), one fluid step of size dt::
 Clamped nodes do not move and their force is not spread. What is not the paper's: IBFE spreads the
 first Piola stress by quadrature over the elements (and projects the force onto the element space);
 here the nodal forces are spread at the nodes, so the mesh should not be coarser than ~the grid
-(a node per cell or more) or the fluid leaks between the nodes.
+(a node per cell or more) or the fluid leaks between the nodes (not measured here: the
+tests' 5 mm mesh in 4 mm cells does not leak, see the flux ratio below).
 
 Stability. The force is explicit in X, so the step is limited by the solid's stiffness acting on the
 mass of the fluid it is spread onto. The solid's element bounds (:mod:`solver.structure.solid_kernels`)
@@ -28,7 +29,8 @@ stiffness ``k_i = sum_{e ni i} V0_e A_e gamma_e`` (N/m), and the grid operator `
 <= (rho h^3)^-1 S D I``, whose largest eigenvalue is at most (Gershgorin, per velocity component)
 ``lam = max_g sum_i k_i |phi_i(g)| sum_q |phi_i(q)| / (rho h^3)``: the node stiffnesses spread onto
 the grid. The bulk term (kappa) is left out of ``A_e``: the incompressible fluid carries the
-dilatation (with it, the 1 MPa default would give a bound ~4x tighter than what is measured stable).
+dilatation (with it, the 1 MPa default would bring the bound down to about the solid's own explicit
+limit, 79 us on the 4 mm test scene, against a measured limit between 231 and 346 us).
 The midpoint scheme is position Verlet on ``X'' = -lam X`` (stable for ``dt sqrt(lam) < 2``), so
 ``time_step_estimate(safety) = safety * 2 / sqrt(lam)``. Evaluate it at rest: under contraction the
 Fung exponential of the most strained elements drives it far below the measured limit (2.5 mm,
@@ -38,10 +40,10 @@ Measured (this machine, 2 shared cores, load ~1):
 
 - 4 mm cells, LV wall of ``left_heart(spacing_mm=5)`` (1563 nodes, 5994 tets), base clamped, T_a
   ramped to 20 kPa in 10 ms: the estimate at rest is 231 us at every bulk modulus (1000, 50 kPa; the
-  solid's own explicit limit, with its bulk term, 79 us at 1 MPa); 1x runs 300 steps, 1.5x diverges
-  at step 245 (~15 kPa), 2x at 60, 4x at 5 (CFL). Ejection (20 kPa in 40 ms, 30 ms at the
-  estimate): flux out of the base-ring disk / -dV/dt = 1.04 (the partitioned coupling: 0.82),
-  cavity 118.7 -> 100.2 mL, tissue volume -0.13 % (1 MPa).
+  solid's own explicit limit, with its bulk term, 79 us at 1 MPa); 1x runs 300 steps (69 ms), 1.5x
+  diverges at step 245 (85 ms, T_a held at 20 kPa), 2x at 60, 4x at 5 (CFL). Ejection (20 kPa in
+  40 ms, 30 ms at the estimate): flux out of the base-ring disk / -dV/dt = 1.04 (the partitioned
+  coupling: 0.82), cavity 118.7 -> 100.2 mL, tissue volume -0.13 % (1 MPa).
 - h = 2.5 mm, 38^3 cells (95 mm) around the LV wall of ``left_heart(spacing_mm=2.5)`` (10060 nodes,
   47292 tets, base clamped), T_a ramped over 20 ms and held, 30 ms: the estimate at rest is 112 us.
   T_a = 20 kPa: bulk 1000 and 100 kPa stable at 170, 200 and 250 us; 50 kPa stable at 200 us,
@@ -53,9 +55,9 @@ Measured (this machine, 2 shared cores, load ~1):
   mm) inverts at 12.5 ms (T_a ~ 25 kPa) at every dt (100, 140, 200 us): physical, not the step.
   Clamping the apical ring too (z = 5 mm, 406 nodes clamped in all) moves it: 50 kPa inverts at
   10.5 ms in the tets at the clamped ring, and 1 MPa under 40 kPa diverges already at 140 us.
-- Cost per fluid step at 38^3 (min of 5 x 4 steps): the fluid alone 11.7 ms, with the solid 49.8 ms:
-  the IB part 38 ms (MLS weights twice at 3 fields ~13 ms, interpolations ~10 ms, passive + active
-  forces ~10 ms, one spread a step ~3 ms).
+- Cost per fluid step at 38^3 (min of 5 x 4 steps, fluid threads=1): the fluid alone 11.7-12.5 ms,
+  with the solid 49.8-50.6 ms: the IB part 38 ms (MLS weights twice at 3 fields ~13 ms,
+  interpolations ~10 ms, passive + active forces ~10 ms, one spread a step ~3 ms).
 """
 
 from __future__ import annotations
