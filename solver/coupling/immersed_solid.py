@@ -55,9 +55,11 @@ Measured (this machine, 2 shared cores, load ~1):
   mm) inverts at 12.5 ms (T_a ~ 25 kPa) at every dt (100, 140, 200 us): physical, not the step.
   Clamping the apical ring too (z = 5 mm, 406 nodes clamped in all) moves it: 50 kPa inverts at
   10.5 ms in the tets at the clamped ring, and 1 MPa under 40 kPa diverges already at 140 us.
-- Cost per fluid step at 38^3 (min of 5 x 4 steps, fluid threads=1): the fluid alone 11.7-12.5 ms,
-  with the solid 49.8-50.6 ms: the IB part 38 ms (MLS weights twice at 3 fields ~13 ms,
-  interpolations ~10 ms, passive + active forces ~10 ms, one spread a step ~3 ms).
+- Cost per fluid step at 38^3 (T_a ramped, min of 6 x 4 steps, fluid threads=1, the three side by
+  side in one run, load ~0.4): the fluid alone 12.0 ms, with the solid 33.1 ms (the IB part 21 ms:
+  MLS stencils twice a step, 6 interpolations, one passive + active force pass ~10 ms, one spread);
+  with the 27 x 3 index stencils of ``IK.mls_weights`` instead of the compact ones 43.5 ms (the same
+  results bit for bit).
 """
 
 from __future__ import annotations
@@ -106,8 +108,10 @@ class ImmersedSolid:
         self._per = np.array([1 if box.is_periodic(a) else 0 for a in range(3)], dtype=np.int64)
         self._off = {f: field_offset(f) for f in "uvw"}
         n, m = solid.n_nodes, solid.n_tets
-        self._idx = {f: np.zeros((n, 27, 3), dtype=np.int64) for f in "uvw"}
+        self._st = {f: np.zeros((n, 9), dtype=np.int32) for f in "uvw"}  # compact MLS stencils
         self._phi = {f: np.zeros((n, 27)) for f in "uvw"}
+        self._rows = np.array([0, n], dtype=np.int64)  # one slab: the serial order of IK.spread
+        self._no_total = np.zeros((1, 3))
         self._dphi = np.zeros((1, 27, 3))
         self._x0 = solid.x.copy()
         self._xs = solid.x.copy()
@@ -181,13 +185,13 @@ class ImmersedSolid:
         self._ready_step = fl.step_count
 
     def _stencils(self, X: np.ndarray) -> None:
-        for f in "uvw":
-            IK.mls_weights(X, self._origin, self._h, self._cells, self._off[f], self._per, self._idx[f],
-                           self._phi[f], self._dphi, False)
+        st, ph = self._st, self._phi
+        IK.mls_stencil9_uvw(X, self._origin, self._h, self._cells, self._per, st["u"], ph["u"], st["v"],
+                            ph["v"], st["w"], ph["w"])
 
     def _interpolate(self, fields: list[np.ndarray], out: np.ndarray, weight: float) -> None:
         for c, f in enumerate("uvw"):
-            IK.interpolate(fields[c], self._idx[f], self._phi[f], self._val)
+            IK.interpolate9(fields[c], self._st[f], self._phi[f], self._val)
             if weight != 1.0:
                 self._val *= weight
             out[:, c] += self._val
@@ -232,7 +236,8 @@ class ImmersedSolid:
                 g = self._grid[c]
                 g.fill(0.0)
                 np.copyto(self._val, self._F[:, c])
-                IK.spread(self._val, self._coef, self._idx[name], self._phi[name], g)
+                IK.spread9(self._val, self._coef, self._st[name], self._phi[name], g, self._no_total, -1,
+                           self._rows, 1, 1)
         for g, f in zip(self._grid, (stage.fx, stage.fy, stage.fz), strict=True):
             f += g
 
@@ -276,7 +281,7 @@ class ImmersedSolid:
         k[sol.clamped] = 0.0
         lam = 0.0
         grid = np.zeros(self.box.padded_shape)
-        idx, phi = np.zeros_like(self._idx["u"]), np.zeros_like(self._phi["u"])  # (the step's kept)
+        idx, phi = np.zeros((sol.n_nodes, 27, 3), dtype=np.int64), np.zeros((sol.n_nodes, 27))
         for f in "uvw":
             IK.mls_weights(sol.x, self._origin, self._h, self._cells, self._off[f], self._per, idx, phi,
                            self._dphi, False)
