@@ -105,6 +105,41 @@ register(FidelityLevel(
     cost_rank=12,
 ))
 
+#: Outputs of the coupled left heart (solver/coupling/heart_level.py): the 0D set from the 3D run's own
+#: probes, volumes and fluxes, plus the 3D-only ones.
+OUTPUTS_3D_HEART = frozenset({
+    "wiggers", "pv_loop", "tpd", "jet_velocity", "ava", "geometric_ava", "pressures", "volumes",
+    "stroke_volume", "ejection_fraction", "cardiac_output", "kinetic_energy",
+})
+
+#: Registered but not offered to jobs (``available=False``) until a validation run has measured their cost and
+#: error (``make validate`` writes them): they run from the CLI and the tests.
+_HEART_LIMITS = (
+    "NOT YET VALIDATED (issue #8 open; not offered to jobs): the rigid LA, aorta and base leak blood "
+    "through their diffuse immersed-boundary walls (about 30 mL/s out of the aorta at 80 mmHg at 2.5 mm), "
+    "the valve plane is fixed, the leaflets are reduced-order (one opening coordinate each), two beats "
+    "from rest with the first discarded. See docs/left-heart.md."
+)
+
+register(FidelityLevel(
+    name="3d-coarse",
+    description="The coupled left heart (EP -> active tension -> Guccione myocardium immersed in the blood, "
+                "reduced-order mitral and aortic leaflets, venous reservoir and Windkessel ends) at "
+                "h = 2.5 mm over two beats. " + _HEART_LIMITS,
+    outputs=OUTPUTS_3D_HEART,
+    runner="solver.coupling.heart_level:run_3d_coarse",
+    cost_rank=20,
+    available=False,
+))
+register(FidelityLevel(
+    name="3d-medium",
+    description="The 3d-coarse left heart at h = 2.0 mm. " + _HEART_LIMITS,
+    outputs=OUTPUTS_3D_HEART,
+    runner="solver.coupling.heart_level:run_3d_medium",
+    cost_rank=21,
+    available=False,
+))
+
 
 def get(name: str) -> FidelityLevel:
     try:

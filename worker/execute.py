@@ -326,7 +326,9 @@ def run(settings: Settings, sim_id: str, soft_time_limit_error: type[BaseExcepti
         from solver.run import simulate
 
         case = Case.from_dict(sim.case)
-        result = simulate(case, sim.fidelity, progress=hb.report, should_cancel=hb.cancel.is_set)
+        checkpoint = results_store.checkpoint_path(settings.results_dir, h)
+        result = simulate(case, sim.fidelity, progress=hb.report, should_cancel=hb.cancel.is_set,
+                          checkpoint_path=checkpoint)
         hb.report(0.99, "writing results")
         _write_results(settings, h, result, title=f"{case.label} · {sim.fidelity}")
         if len(results_store.artifacts_for(sim.fidelity)) > len(results_store.BASE_ARTIFACTS):
@@ -334,6 +336,7 @@ def run(settings: Settings, sim_id: str, soft_time_limit_error: type[BaseExcepti
             render_images(settings, h, sim.fidelity, reraise)
         summary = jsonable(result.summary())
         json.dumps(summary)
+        checkpoint.unlink(missing_ok=True)
         return finish(settings, sim_id, me, "succeeded", summary=summary, result_hash=h)
     except Cancelled:
         return finish(settings, sim_id, me, "canceled")

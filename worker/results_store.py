@@ -54,6 +54,14 @@ def artifacts_for(fidelity: str | None) -> tuple[str, ...]:
     return BASE_ARTIFACTS + tuple(extra)
 
 
+def checkpoint_path(results_dir: Path, content_hash: str) -> Path:
+    """Where a long run of ``content_hash`` keeps its checkpoint (``<results>/checkpoints/<hash>.npz``,
+    outside the result's own folder, so an unfinished run never looks complete); the level creates
+    it, the worker removes it once the result is written."""
+    result_dir(results_dir, content_hash)  # the same check of the hash
+    return Path(results_dir) / "checkpoints" / f"{content_hash}.npz"
+
+
 def artifact_path(results_dir: Path, content_hash: str, artifact: str) -> Path:
     return result_dir(results_dir, content_hash) / ARTIFACTS[artifact]
 

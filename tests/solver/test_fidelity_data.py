@@ -45,7 +45,9 @@ def test_docs_page_is_the_data_file_rendered():
 
 def test_every_registered_level_is_measured_and_0d_against_3d_too():
     levels = fidelity.measured()["levels"]
-    real = [n for n in fidelity.REGISTRY if not n.startswith("test-")]
+    # every level offered to jobs is measured (a level registered with available=False, the coupled left
+    # heart until its validation run exists, is not offered and need not be)
+    real = [n for n, lv in fidelity.REGISTRY.items() if not n.startswith("test-") and lv.available]
     assert set(levels) == set(real)
     for name in real:
         lv = levels[name]

@@ -1,0 +1,115 @@
+"""The coupled left heart as fidelity levels: ``3d-coarse`` (2.5 mm) and ``3d-medium`` (2.0 mm).
+
+Wraps :func:`solver.coupling.heart_run.run_heart` (EP -> active tension -> immersed myocardium <->
+blood <-> rigid atrium, aorta and base, reduced-order mitral and aortic leaflets, 0D venous
+reservoir and Windkessel; :mod:`solver.coupling.heart_scene`) over ``BEATS`` beats from rest and
+packages the records as the :class:`solver.result.SimulationResult` every level returns:
+
+- ``timeseries``: the kept beats phase-averaged (:func:`solver.metrics.beat3d.beat_metrics`), under
+  the 0D level's names (``P_LV_mmHg``, ``P_Ao_mmHg``, ``P_LA_mmHg``, ``V_LV_mL``, ``Q_aortic_mL_per_s``,
+  ...), so the Wiggers diagram and the PV loop are the 3D run's own;
+- ``metrics``: ``beat_metrics``' scalars (the 0D level's names where the quantity is the same);
+- ``fields["heart_timeseries"]``: every fluid step's sample;
+- ``convergence``: beats run and kept, steps, cells, the beat-to-beat spread of each metric.
+
+Checkpoints: the worker passes ``checkpoint_path`` (``<results>/checkpoints/<content hash>.npz``); a
+re-queued job resumes from it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from solver import __version__
+from solver.case import Case
+from solver.result import SimulationResult
+
+ProgressFn = Callable[[float, str], None]
+CancelFn = Callable[[], bool]
+
+#: Grid spacing (mm) of each registered level.
+RESOLUTIONS_MM = {"3d-coarse": 2.5, "3d-medium": 2.0}
+#: Beats run from rest; the first is discarded by the metrics.
+BEATS = 2
+
+MODEL_NAME = ("left heart, 3D FSEI (monodomain EP, Nash-Panfilov tension, Guccione myocardium immersed "
+              "in the blood (Peskin type), rigid LA / aorta / base, reduced-order mitral and aortic "
+              "leaflets with the frozen calcified band, pulmonary venous reservoir and Windkessel ends)")
+
+
+def run_heart_level(case: Case, fidelity: str, spacing_mm: float, progress: ProgressFn | None = None,
+                    should_cancel: CancelFn | None = None, checkpoint_path: str | Path | None = None,
+                    beats: int = BEATS) -> SimulationResult:
+    """Run the coupled scene at ``spacing_mm`` over ``beats`` beats and return it as ``fidelity``."""
+    from solver.coupling.heart_run import run_heart
+    from solver.coupling.heart_scene import MMHG, HeartSceneParameters
+    from solver.metrics.beat3d import SERIES as METRIC_SERIES
+    from solver.metrics.beat3d import beat_metrics
+    from solver.output.provenance import provenance
+
+    t0 = time.perf_counter()
+    cpu0 = time.process_time()
+    if checkpoint_path is not None:
+        Path(checkpoint_path).parent.mkdir(parents=True, exist_ok=True)
+    run = run_heart(case, beats=float(beats), params=HeartSceneParameters(spacing_mm=spacing_mm),
+                    progress=progress, should_cancel=should_cancel, checkpoint_path=checkpoint_path)
+    series = run.series()
+    sc = run.scene
+    period = float(sc.sensors["period_s"])
+    r_a = 0.5e-3 * sc.heart.params.aortic_diameter_mm
+    out = beat_metrics({k: series[k] for k in METRIC_SERIES}, period, discard_beats=1,
+                       lvot_area_m2=float(np.pi * r_a * r_a))
+    cpu = time.process_time() - cpu0
+    convergence: dict[str, Any] = {
+        "kind": f"{beats} beats from rest, the first discarded, the rest phase-averaged",
+        "beats_run": beats,
+        "beats_used": out["beats_used"],
+        "resolution_mm": spacing_mm,
+        "cells": list(sc.box.cells),
+        "fluid_steps": int(len(series["t_s"])),
+        "cpu_s": cpu,
+        "cpu_s_per_beat": cpu / beats,
+        "metrics_beat_std": out.get("metrics_beat_std", {}),
+        "flags": out.get("flags", {}),
+        "windkessel_end_mmHg": float(series["p_wk_Pa"][-1] / MMHG),
+    }
+    ts = {k: np.asarray(v, dtype=float) for k, v in out["wiggers"].items() if k != "phase"}
+    metrics = {k: float(v) for k, v in out["metrics"].items()}
+    fields: dict[str, Any] = {"heart_timeseries": series, "_writer": _fields_writer(series)}
+    if progress is not None:
+        progress(1.0, "done")
+    return SimulationResult(
+        case=case, fidelity=fidelity, model=MODEL_NAME, solver_version=__version__, timeseries=ts,
+        metrics=metrics, grades=out["grades"], convergence=convergence, events={},
+        provenance=provenance(time.perf_counter() - t0), fields=fields,
+    )
+
+
+def _fields_writer(series: dict[str, np.ndarray]) -> Callable[[Any], None]:
+    """Writes every step's sample under ``/fields/heart/timeseries`` of the result's HDF5 file."""
+
+    def write(group: Any) -> None:
+        ts = group.create_group("heart").create_group("timeseries")
+        for k, v in series.items():
+            ts.create_dataset(k, data=np.asarray(v, dtype=float), compression="gzip")
+
+    return write
+
+
+def run_3d_coarse(case: Case, progress: ProgressFn | None = None, should_cancel: CancelFn | None = None,
+                  checkpoint_path: str | Path | None = None) -> SimulationResult:
+    """Fidelity ``3d-coarse``: the coupled left heart at 2.5 mm over two beats."""
+    return run_heart_level(case, "3d-coarse", RESOLUTIONS_MM["3d-coarse"], progress, should_cancel,
+                           checkpoint_path)
+
+
+def run_3d_medium(case: Case, progress: ProgressFn | None = None, should_cancel: CancelFn | None = None,
+                  checkpoint_path: str | Path | None = None) -> SimulationResult:
+    """Fidelity ``3d-medium``: the coupled left heart at 2.0 mm over two beats."""
+    return run_heart_level(case, "3d-medium", RESOLUTIONS_MM["3d-medium"], progress, should_cancel,
+                           checkpoint_path)

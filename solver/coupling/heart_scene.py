@@ -1,0 +1,244 @@
+"""The coupled left heart (issue #8): one box of blood, the heart immersed in it, every part assembled.
+
+Set-up (SI units, the frame and parts of :func:`solver.geometry.left_heart.left_heart`)::
+
+    box        the paper's cross-section 120 x 120 mm, ~160 mm long, cells of ``spacing_mm`` (2.5 mm:
+               48 x 48 x 64); resting walls except z- (below the apex and the descending aorta's end),
+               open at the reference pressure p = 0: the fluid outside the heart (a pericardial bath)
+               exchanges volume there, so the heart may change its volume
+    myocardium the LV wall's tets as a Peskin-type immersed solid (:class:`~solver.coupling.
+               immersed_solid.ImmersedSolid`): its nodes move with the interpolated blood velocity, its
+               Guccione passive and EP-driven active forces are spread into the blood. No inertia of its
+               own (density ratio ~1), hence no added-mass instability and no coupling iterations (the
+               partitioned scheme of :mod:`solver.coupling.myocardium` needed ~5 per step); the base ring
+               is clamped (the valve plane does not move)
+    EP         :class:`~solver.electrophysiology.heart.HeartEP` (Bachmann at 0, His after the AV delay),
+               sub-cycled at its own step inside each fluid step; its LV tension per tet drives the solid
+    rigid      direct-forcing MLS bodies (:class:`~solver.ib.RigidBody`): the base membrane between the
+               orifices, the aorta (root, arch, descending), the LA wall, the four vein tubes
+    valves     reduced-order leaflets (:mod:`solver.coupling.heart_valves`): two mitral leaflets and the
+               three aortic cusps, each with one opening coordinate driven by the 3D loads; the aortic
+               cusps carry the paper's frozen calcified band of the Case's blocked fraction, the hinges
+               scale with the Case's ``stiffness_scale``
+    0D ends    pressure plugs (:mod:`solver.coupling.ends`): in each vein tube the venous reservoir's
+               pressure (minus its resistance times the flow) drives blood into the atrium; in the last
+               part of the descending aorta the Windkessel's pressure (the 0D model's systemic values)
+               holds the aortic pressure against the bath
+
+Not the paper's: the LA and the aorta are rigid here (the paper's are deforming membranes), the valve
+plane is fixed, the leaflets are reduced-order, and the blood is Newtonian with the upwind-biased
+advection of the fluid core at these coarse grids.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from solver.case import Case
+from solver.circulation.parameters import MMHG_PA as MMHG
+from solver.circulation.parameters import ModelParams
+from solver.coupling.ends import InletEnd, OutletEnd, PressurePlug, VenousReservoir, Windkessel
+from solver.coupling.heart_sensors import DiscFlux, PointProbes, region_mask
+from solver.coupling.heart_valves import HeartValves
+from solver.coupling.heart_walls import WallShell, open_end, shell_mask
+from solver.coupling.immersed_solid import ImmersedSolid
+from solver.electrophysiology.heart import HeartEP, HeartEPParameters
+from solver.errors import InputError
+from solver.fluid import FluidParameters, FluidSolver, TimeStepping
+from solver.geometry.left_heart import LeftHeart, LeftHeartParameters, left_heart
+from solver.geometry.veins import plug_specs, vein_tubes
+from solver.grid import Box
+from solver.grid.boundary import Open
+from solver.ib import ImmersedBoundary, RigidBody
+from solver.structure.mesh import TriangleMesh
+from solver.structure.solid import MyocardiumMaterial, TetSolid
+
+RHO_BLOOD = 1060.0
+NU_BLOOD = 3.5e-6
+
+
+@dataclass(frozen=True)
+class HeartSceneParameters:
+    """Numerical and physiological settings of the coupled scene (the Case gives the valve)."""
+
+    spacing_mm: float = 2.5
+    viscosity_m2_per_s: float = NU_BLOOD
+    advection: str = "upwind3"
+    cfl: float = 0.5
+    #: the fluid step's cap as a multiple of the immersed myocardium's explicit-force limit (measured
+    #: stable at 1 under 40 kPa of tension at 2.5 mm; tests raise it to see the run fail cleanly)
+    dt_scale: float = 1.0
+    ib_iterations: int = 4
+    shell_inner_cells: float = 1.0
+    shell_outer_cells: float = 3.0
+    bulk_modulus_kPa: float = 1000.0
+    venous_pressure_mmHg: float = 8.0
+    vein_tube_mm: float = 12.0
+    threads: int = 0
+    geometry: LeftHeartParameters = field(default_factory=LeftHeartParameters)
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.spacing_mm, (int, float)) and 1.0 <= self.spacing_mm <= 5.0):
+            raise InputError("spacing_mm must be between 1 and 5.", field="spacing_mm")
+        for name in ("viscosity_m2_per_s", "cfl", "dt_scale", "bulk_modulus_kPa", "venous_pressure_mmHg",
+                     "vein_tube_mm"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise InputError(f"{name} must be a positive number.", field=name)
+
+
+@dataclass
+class HeartScene:
+    """Everything the run loop advances and measures (built by :func:`build_heart_scene`)."""
+
+    case: Case
+    params: HeartSceneParameters
+    heart: LeftHeart
+    box: Box
+    fluid: FluidSolver
+    solid: TetSolid
+    myocardium: ImmersedSolid
+    ep: HeartEP
+    valves: HeartValves
+    ib: ImmersedBoundary
+    inlets: list[InletEnd]
+    outlet: OutletEnd
+    windkessel: Windkessel
+    sensors: dict[str, Any]
+    rigid: list[RigidBody]
+
+
+def _base_faces(heart: LeftHeart) -> TriangleMesh:
+    """The base membrane: the faces of ``lv_endocardium`` with no node on the myocardium's endocardium
+    (the wall part moves with the solid; the base between the orifices is held rigid)."""
+    m = heart.lv_endocardium
+    on_wall = heart.lv_endocardium_myo >= 0
+    keep = ~on_wall[m.faces].all(axis=1)
+    faces = m.faces[keep]
+    used = np.unique(faces)
+    remap = -np.ones(m.n_nodes, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    return TriangleMesh(m.nodes[used].copy(), remap[faces])
+
+
+def _box(heart: LeftHeart, spacing_mm: float) -> Box:
+    b = heart.box
+    h = 1e-3 * spacing_mm
+    nx, ny, nz = (max(8, int(round(float(L) / h))) for L in b.lengths_m)
+    ox, oy, oz = (float(o) for o in b.origin_m)
+    return Box((nx, ny, nz), (nx * h, ny * h, nz * h), {"z-": Open()}, origin=(ox, oy, oz))
+
+
+def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) -> HeartScene:
+    """Assemble the coupled scene for ``case`` at rest (t = 0, the start of the Bachmann stimulus)."""
+    p = params if params is not None else HeartSceneParameters()
+    heart = left_heart(p.geometry, spacing_mm=p.spacing_mm)
+    box = _box(heart, p.spacing_mm)
+    h = box.spacing[0]
+    circ = ModelParams().with_case(case)
+    period = 60.0 / case.heart_rate_bpm
+
+    # ---- myocardium (Peskin-type, registered before the direct forcing) and the fluid -------------
+    myo = heart.myocardium
+    base = np.abs(myo.points[:, 2] - heart.params.base_z_mm) < 1e-6
+    solid = TetSolid.from_mesh(myo, MyocardiumMaterial(bulk_modulus_kPa=p.bulk_modulus_kPa), clamped=base)
+    immersed = ImmersedSolid(box, solid, RHO_BLOOD)
+    dt_solid = p.dt_scale * immersed.time_step_estimate()
+    stepping = TimeStepping(viscous="explicit", cfl=p.cfl, advection=p.advection, dt_max_s=dt_solid)
+    fluid = FluidSolver(box, FluidParameters(kinematic_viscosity_m2_per_s=p.viscosity_m2_per_s,
+                                             density_kg_per_m3=RHO_BLOOD),
+                        stepping, threads=p.threads, planner_effort="FFTW_ESTIMATE")
+    immersed.attach(fluid)
+
+    # ---- 0D ends (body forces, before the direct forcing) -----------------------------------------
+    specs = plug_specs(heart, p.vein_tube_mm)
+    wk = Windkessel(circ.characteristic_impedance_mmHg_s_per_mL * MMHG * 1e6,
+                    circ.arterial_compliance_mL_per_mmHg * 1e-6 / MMHG,
+                    circ.systemic_resistance_mmHg_s_per_mL * MMHG * 1e6, p0_Pa=80.0 * MMHG)
+    ao = specs["aorta"]
+    ao_plug = PressurePlug(box, ao["centre_m"], ao["axis"], ao["radius_m"], ao["length_m"], RHO_BLOOD)
+    outlet = OutletEnd(ao_plug, wk)
+    outlet.attach(fluid)
+    r_vein = 4.0 * circ.pulmonary_venous_resistance_mmHg_s_per_mL * MMHG * 1e6  # four in parallel
+    inlets: list[InletEnd] = []
+    for s in specs["veins"]:
+        end = InletEnd(PressurePlug(box, s["centre_m"], s["axis"], s["radius_m"], s["length_m"], RHO_BLOOD),
+                       VenousReservoir(p.venous_pressure_mmHg * MMHG, r_vein))
+        end.attach(fluid)
+        inlets.append(end)
+
+    # ---- rigid walls and valves (direct forcing), the fluid held behind them -----------------------
+    la = heart.la_endocardium
+    base_mesh = _base_faces(heart)
+    tubes = vein_tubes(heart, p.vein_tube_mm)
+    rigid = [RigidBody(base_mesh), RigidBody(la), RigidBody(heart.aorta)]
+    rigid += [RigidBody(t) for t in tubes]
+    lumens = {"la": region_mask(box, la.nodes, la.faces),
+              "aorta": region_mask(box, heart.aorta.nodes, heart.aorta.faces),
+              "lv": region_mask(box, heart.lv_endocardium.nodes, heart.lv_endocardium.faces)}
+    free = lumens["la"] | lumens["aorta"] | lumens["lv"]
+    for t in tubes:
+        free |= region_mask(box, t.nodes, t.faces)
+    cl = heart.aorta_centreline
+    free |= open_end(box, cl.points[-1], cl.tangents[-1], float(cl.radii[-1]))
+    pv = heart.pulmonary_inlets
+    for c, n in zip(pv.centres_m, pv.inward_normals, strict=True):
+        free |= open_end(box, c - 1e-3 * p.vein_tube_mm * n, -n, pv.radius_m)
+    walls = [(b.mesh.nodes, b.mesh.faces) for b in rigid]
+    shell = WallShell(box, shell_mask(box, walls, free,
+                                      solid.nodes0_m, inner=p.shell_inner_cells, outer=p.shell_outer_cells))
+    fluid.add_forcing(shell)
+    valves = HeartValves(heart, case, box, RHO_BLOOD)
+    ib = ImmersedBoundary(box, [*rigid, *valves.bodies], iterations=p.ib_iterations,
+                          density_kg_per_m3=RHO_BLOOD)
+    ib.attach(fluid, scheme="predictor")
+
+    # ---- EP -----------------------------------------------------------------------------------------
+    ep = HeartEP(heart, HeartEPParameters(heart_rate_bpm=case.heart_rate_bpm))
+
+    # ---- sensors ------------------------------------------------------------------------------------
+    hp = heart.params
+    mitral_c = 1e-3 * hp.mitral_centre_mm
+    mitral_n = -np.asarray(hp.mitral_axis, dtype=float)  # LA -> LV  (check sign at build: see below)
+    aortic_c = 1e-3 * hp.aortic_centre_mm
+    aortic_n = cl.tangents[0]
+    # mitral axis sign: the LA centre lies on the side the flow comes from
+    if float((1e-3 * hp.la_centre_mm - mitral_c) @ mitral_n) > 0.0:
+        mitral_n = -mitral_n
+    r_m, r_a = 0.5e-3 * hp.mitral_diameter_mm, 0.5e-3 * hp.aortic_diameter_mm
+    lv_probe = 1e-3 * np.array([hp.lv_axis_x_mm, hp.lv_axis_y_mm,
+                                hp.lv_apex_z_mm + 0.55 * (hp.base_z_mm - hp.lv_apex_z_mm)])
+    s_probe = cl.arc_length[0] + 1e-3 * (hp.sinus_height_mm + 0.5 * hp.ascending_length_mm)
+    ao_probe = cl.points[int(np.searchsorted(cl.arc_length, s_probe))]
+    la_probe = 1e-3 * hp.la_centre_mm
+    probes = PointProbes(box, np.stack([la_probe, lv_probe, ao_probe]), RHO_BLOOD)
+    lvot_c = aortic_c - (0.5e-3 * hp.lvot_length_mm + 1.5 * h) * aortic_n
+    lvot = DiscFlux(box, lvot_c, aortic_n, r_a)
+    sensors: dict[str, Any] = {
+        "probes": probes,
+        "mitral": DiscFlux(box, mitral_c + 1.0 * h * mitral_n * 0.0, mitral_n, r_m),
+        "aortic": DiscFlux(box, aortic_c, aortic_n, r_a),
+        "lvot": lvot,
+        "masks": {**lumens, "shell": shell.cells},
+        "dt_solid_s": dt_solid,
+        "v_la_m3": 1e-6 * heart.la_cavity_volume_ml(),
+        "period_s": period,
+    }
+    s_stj = cl.arc_length[0] + 1e-3 * (hp.sinus_height_mm + hp.lvot_length_mm)
+    root = cl.segment == 0
+    near = root & (cl.arc_length <= s_stj)
+    XC = np.stack(np.meshgrid(*(box.centres(a) for a in range(3)), indexing="ij"), axis=-1)
+    jet = np.zeros(box.cells, dtype=bool)
+    for k in np.nonzero(near)[0]:
+        d = XC - cl.points[k]
+        along = d @ cl.tangents[k]
+        radial = np.linalg.norm(d - along[..., None] * cl.tangents[k], axis=-1)
+        jet |= (np.abs(along) <= 0.5 * h) & (radial < cl.radii[k])
+    sensors["masks"]["jet"] = jet & sensors["masks"]["aorta"]
+    return HeartScene(case=case, params=p, heart=heart, box=box, fluid=fluid, solid=solid,
+                      myocardium=immersed, ep=ep, valves=valves, ib=ib, inlets=inlets, outlet=outlet,
+                      windkessel=wk, sensors=sensors, rigid=rigid)

@@ -1,0 +1,71 @@
+"""The coupled left heart (``solver.coupling.heart_scene`` / ``heart_run``) over a few milliseconds at
+3 mm: every part wired, the records finite and physical from rest, a checkpointed run resuming bit for
+bit, a too large step failing with its cause. A whole beat is ``make validate``'s (20 min at 2.5 mm)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from solver.case import Case
+from solver.coupling.heart_run import SERIES, run_heart
+from solver.coupling.heart_scene import MMHG, HeartSceneParameters
+from solver.errors import InputError, SolverDiverged
+
+PARAMS = HeartSceneParameters(spacing_mm=3.0)
+BEATS = 0.005  # 5 ms at 60 bpm, about 40 fluid steps
+
+
+@pytest.fixture(scope="module")
+def straight():
+    return run_heart(Case(severity="normal"), beats=BEATS, params=PARAMS, chunk_s=0.0025)
+
+
+def test_records_are_finite_and_fill_from_rest(straight):
+    s = straight.series()
+    assert set(s) == set(SERIES)
+    n = len(s["t_s"])
+    assert n >= 30 and all(len(v) == n for v in s.values())
+    assert all(np.isfinite(v).all() for v in s.values())
+    assert s["t_s"][-1] == pytest.approx(BEATS * 1.0, rel=1e-9)
+    # the LV starts at its stress-free cavity (125 mL) and barely moves in 5 ms of diastole
+    assert 115e-6 < s["v_lv_m3"][0] < 130e-6
+    assert abs(s["v_lv_m3"][-1] - s["v_lv_m3"][0]) < 0.01 * s["v_lv_m3"][0]
+    # the venous reservoir (8 mmHg) fills the atrium: pulmonary inflow, LA pressure rising towards it
+    assert (s["q_in_m3_per_s"][5:] > 0).all()
+    assert 0.0 < s["p_la_Pa"][-1] < 8.5 * MMHG
+    # the Windkessel's 80 mmHg is pushed into the aorta from the outlet: the aortic probe pressure rises
+    assert s["p_ao_Pa"][-1] > s["p_ao_Pa"][5] > 0.0
+    assert s["p_wk_Pa"][0] == pytest.approx(80 * MMHG, rel=0.01)
+    # valves start closed and stay (nearly) closed: no EP yet in the ventricle
+    assert s["q_aortic"].max() < 0.05
+    assert s["ta_lv_kPa"].max() == 0.0
+    assert 0.0 < s["goa_m2"].max() < 0.15e-4  # closed: the coaptation gap only (< 0.15 cm^2, open ~3)
+
+
+def test_checkpoint_resume_is_bit_identical(straight, tmp_path):
+    ck = tmp_path / "ck.npz"
+    first = run_heart(Case(severity="normal"), beats=BEATS, params=PARAMS, chunk_s=0.0025, checkpoint_path=ck,
+                      stop_after_s=0.0)  # stops after the first chunk, as a killed worker would
+    assert ck.exists() and first.scene.fluid.time_s < 0.5 * BEATS * 1.0 + 1e-9
+    resumed = run_heart(Case(severity="normal"), beats=BEATS, params=PARAMS, chunk_s=0.0025,
+                        checkpoint_path=ck)
+    a, b = straight.series(), resumed.series()
+    for k in SERIES:
+        assert np.array_equal(a[k], b[k]), k
+    assert np.array_equal(straight.scene.solid.x, resumed.scene.solid.x)
+
+
+def test_bad_inputs_and_divergence():
+    with pytest.raises(InputError, match="beats"):
+        run_heart(Case(severity="normal"), beats=0.0, params=PARAMS)
+    with pytest.raises(InputError, match="spacing_mm"):
+        HeartSceneParameters(spacing_mm=0.5)
+    # a CFL far above the immersed myocardium's limit: the run fails with a cause instead of NaNs
+    with pytest.raises(SolverDiverged) as exc:
+        big = HeartSceneParameters(spacing_mm=3.0, dt_scale=20.0)
+        run_heart(Case(severity="normal"), beats=0.02, params=big, chunk_s=0.005)
+    assert exc.value.cause in ("nan", "cfl", "energy", "inverted")
+    assert math.isfinite(exc.value.time_s)
