@@ -11,7 +11,7 @@ Set-up (SI units, the frame and parts of :func:`solver.geometry.left_heart.left_
                Guccione passive and EP-driven active forces are spread into the blood. No inertia of its
                own (density ratio ~1), hence no added-mass instability and no coupling iterations (the
                partitioned scheme of :mod:`solver.coupling.myocardium` needed ~5 per step); the base ring
-               is clamped (the valve plane does not move)
+               is clamped (the valve plane does not move), and so is the apical cap (``apex_clamp_mm``)
     EP         :class:`~solver.electrophysiology.heart.HeartEP` (Bachmann at 0, His after the AV delay),
                sub-cycled at its own step inside each fluid step; its LV tension per tet drives the solid
     rigid      direct-forcing MLS bodies (:class:`~solver.ib.RigidBody`): the base membrane between the
@@ -72,6 +72,9 @@ class HeartSceneParameters:
     #: the fluid step's cap as a multiple of the immersed myocardium's explicit-force limit (measured
     #: stable at 1 under 40 kPa of tension at 2.5 mm; tests raise it to see the run fail cleanly)
     dt_scale: float = 1.0
+    #: also clamp the myocardium's nodes this far above the epicardial apex (0: the base ring only; free,
+    #: the diastolic mitral jet carried the apex 10 mm and the run diverged at the onset of systole)
+    apex_clamp_mm: float = 4.0
     ib_iterations: int = 4
     shell_inner_cells: float = 1.0
     shell_outer_cells: float = 3.0
@@ -144,8 +147,10 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
 
     # ---- myocardium (Peskin-type, registered before the direct forcing) and the fluid -------------
     myo = heart.myocardium
-    base = np.abs(myo.points[:, 2] - heart.params.base_z_mm) < 1e-6
-    solid = TetSolid.from_mesh(myo, MyocardiumMaterial(bulk_modulus_kPa=p.bulk_modulus_kPa), clamped=base)
+    clamped = np.abs(myo.points[:, 2] - heart.params.base_z_mm) < 1e-6
+    if p.apex_clamp_mm > 0.0:
+        clamped |= myo.points[:, 2] < heart.params.lv_apex_z_mm + p.apex_clamp_mm
+    solid = TetSolid.from_mesh(myo, MyocardiumMaterial(bulk_modulus_kPa=p.bulk_modulus_kPa), clamped=clamped)
     immersed = ImmersedSolid(box, solid, RHO_BLOOD)
     dt_solid = p.dt_scale * immersed.time_step_estimate()
     stepping = TimeStepping(viscous="explicit", cfl=p.cfl, advection=p.advection, dt_max_s=dt_solid)
