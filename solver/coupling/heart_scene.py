@@ -76,7 +76,7 @@ class HeartSceneParameters:
     #: the diastolic mitral jet carried the apex 10 mm and the run diverged at the onset of systole)
     apex_clamp_mm: float = 4.0
     ib_iterations: int = 4
-    shell_inner_cells: float = 1.0
+    shell_inner_cells: float = 0.0
     shell_outer_cells: float = 3.0
     bulk_modulus_kPa: float = 1000.0
     venous_pressure_mmHg: float = 8.0
@@ -157,6 +157,27 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
     fluid = FluidSolver(box, FluidParameters(kinematic_viscosity_m2_per_s=p.viscosity_m2_per_s,
                                              density_kg_per_m3=RHO_BLOOD),
                         stepping, threads=p.threads, planner_effort="FFTW_ESTIMATE")
+    # ---- rigid walls and valves (direct forcing), the fluid held behind them -----------------------
+    la = heart.la_endocardium
+    base_mesh = _base_faces(heart)
+    tubes = vein_tubes(heart, p.vein_tube_mm)
+    rigid = [RigidBody(base_mesh), RigidBody(la), RigidBody(heart.aorta)]
+    rigid += [RigidBody(t) for t in tubes]
+    lumens = {"la": region_mask(box, la.nodes, la.faces),
+              "aorta": region_mask(box, heart.aorta.nodes, heart.aorta.faces),
+              "lv": region_mask(box, heart.lv_endocardium.nodes, heart.lv_endocardium.faces)}
+    free = lumens["la"] | lumens["aorta"] | lumens["lv"]
+    for t in tubes:
+        free |= region_mask(box, t.nodes, t.faces)
+    cl = heart.aorta_centreline
+    free |= open_end(box, cl.points[-1], cl.tangents[-1], float(cl.radii[-1]))
+    pv = heart.pulmonary_inlets
+    for c, n in zip(pv.centres_m, pv.inward_normals, strict=True):
+        free |= open_end(box, c - 1e-3 * p.vein_tube_mm * n, -n, pv.radius_m)
+    walls = [(b.mesh.nodes, b.mesh.faces) for b in rigid]
+    shell = WallShell(box, shell_mask(box, walls, free, solid.nodes0_m, inner=p.shell_inner_cells,
+                                      outer=p.shell_outer_cells))
+
     immersed.attach(fluid)
 
     # ---- 0D ends (body forces, before the direct forcing) -----------------------------------------
@@ -176,26 +197,6 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
         end.attach(fluid)
         inlets.append(end)
 
-    # ---- rigid walls and valves (direct forcing), the fluid held behind them -----------------------
-    la = heart.la_endocardium
-    base_mesh = _base_faces(heart)
-    tubes = vein_tubes(heart, p.vein_tube_mm)
-    rigid = [RigidBody(base_mesh), RigidBody(la), RigidBody(heart.aorta)]
-    rigid += [RigidBody(t) for t in tubes]
-    lumens = {"la": region_mask(box, la.nodes, la.faces),
-              "aorta": region_mask(box, heart.aorta.nodes, heart.aorta.faces),
-              "lv": region_mask(box, heart.lv_endocardium.nodes, heart.lv_endocardium.faces)}
-    free = lumens["la"] | lumens["aorta"] | lumens["lv"]
-    for t in tubes:
-        free |= region_mask(box, t.nodes, t.faces)
-    cl = heart.aorta_centreline
-    free |= open_end(box, cl.points[-1], cl.tangents[-1], float(cl.radii[-1]))
-    pv = heart.pulmonary_inlets
-    for c, n in zip(pv.centres_m, pv.inward_normals, strict=True):
-        free |= open_end(box, c - 1e-3 * p.vein_tube_mm * n, -n, pv.radius_m)
-    walls = [(b.mesh.nodes, b.mesh.faces) for b in rigid]
-    shell = WallShell(box, shell_mask(box, walls, free,
-                                      solid.nodes0_m, inner=p.shell_inner_cells, outer=p.shell_outer_cells))
     fluid.add_forcing(shell)
     valves = HeartValves(heart, case, box, RHO_BLOOD)
     ib = ImmersedBoundary(box, [*rigid, *valves.bodies], iterations=p.ib_iterations,

@@ -11,6 +11,15 @@ the nearest of its face centroids and nodes, sampled finer than the grid), outsi
 cavity (the masks given) and farther than ``clearance`` cells from the moving myocardium's nodes; a
 staggered velocity point is forced (``u* = 0`` exactly, registered before the IB) when both cells
 it separates are in the shell.
+
+Measured in the left-heart scene at 2.5 mm (30 steps from rest, the Windkessel's 80 mmHg pushed into
+the closed aorta; flux along the aorta from its outlet to its root): with the shell from ``inner = 1``
+cell out, 32 mL/s entered the outlet and 26 of it left through the wall, along a free one-cell
+channel between the wall and the shell (the aortic probe reached 51 mmHg); from the wall itself
+(``inner = 0``, the default: the outer half of the direct forcing's diffuse layer is at rest anyway)
+the flux is 5.4-7.1 mL/s all along (what the closed aortic cusps let through) and the aorta holds the
+pressure (89 mmHg in the start-up transient). A second projection after each step with the shell
+held at rest again changed nothing (32.5 vs 32.5 mL/s) and was dropped.
 """
 
 from __future__ import annotations
@@ -35,7 +44,7 @@ def _surface_samples(nodes: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def shell_mask(box: Box, surfaces: Sequence[tuple[np.ndarray, np.ndarray]], free: np.ndarray,
-               moving_nodes: np.ndarray, inner: float = 1.0, outer: float = 3.0, clearance: float = 2.0
+               moving_nodes: np.ndarray, inner: float = 0.0, outer: float = 3.0, clearance: float = 2.0
                ) -> np.ndarray:
     """Cells (bool, ``box.cells``) of the shell described in the module docstring; ``free`` marks the
     cells that must stay free (lumens, cavities)."""
