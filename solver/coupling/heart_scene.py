@@ -76,7 +76,8 @@ class HeartSceneParameters:
     #: the diastolic mitral jet carried the apex 10 mm and the run diverged at the onset of systole)
     apex_clamp_mm: float = 4.0
     ib_iterations: int = 4
-    shell_inner_cells: float = 0.0
+    #: the held shell behind the rigid walls, from/to this many cells off the wall (heart_walls)
+    shell_inner_cells: float = 0.5
     shell_outer_cells: float = 3.0
     bulk_modulus_kPa: float = 1000.0
     venous_pressure_mmHg: float = 8.0
@@ -197,7 +198,7 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
         end.attach(fluid)
         inlets.append(end)
 
-    fluid.add_forcing(shell)
+    fluid.add_forcing(shell)  # before the direct forcing, which then sees u* = 0 in the shell
     valves = HeartValves(heart, case, box, RHO_BLOOD)
     ib = ImmersedBoundary(box, [*rigid, *valves.bodies], iterations=p.ib_iterations,
                           density_kg_per_m3=RHO_BLOOD)

@@ -116,3 +116,4 @@ def open_end(box: Box, centre_m: np.ndarray, outward: np.ndarray, radius_m: floa
     radial = np.linalg.norm(d - along[..., None] * n, axis=-1)
     return (along >= -0.5 * h) & (along <= depth_cells * h) & (radial <= radius_m + margin_cells * h)
 
+
