@@ -1,0 +1,31 @@
+"""docs/validation-3d.md's renderer (benchmarks/validate_3d_heart.py) on summaries shaped like the level's."""
+
+from __future__ import annotations
+
+import json
+
+from benchmarks import validate_3d_heart as V
+
+
+def _summary(jet: float, tpd: float, ava: float) -> dict:
+    return {"metrics": {"jet_velocity_peak_m_per_s": jet, "tpd_mean_mmHg": tpd, "ava_cm2": ava,
+                        "lv_pressure_peak_mmHg": 120.0 + tpd},
+            "grades": {"jet_velocity": "normal", "overall": "normal"},
+            "convergence": {"fluid_steps": 17800, "cpu_s_per_beat": 1300.0, "cells": [48, 48, 64]},
+            "generated_at": "2026-12-12T21:00:00+00:00"}
+
+
+def test_page_sets_runs_beside_the_paper_and_the_0d_level(tmp_path):
+    empty = V.render(tmp_path)
+    assert "No coupled run has finished yet" in empty
+    (tmp_path / "3d-coarse-normal.json").write_text(json.dumps(_summary(1.4, 2.0, 2.9)))
+    (tmp_path / "3d-coarse-severe.json").write_text(json.dumps(_summary(4.1, 40.0, 0.6)))
+    page = V.render(tmp_path)
+    assert "## normal" in page and "## severe" in page and "## mild" not in page
+    row = next(line for line in page.splitlines() if line.startswith("| peak jet velocity") and "1.40" in line)
+    assert "| 1.50 |" in row  # the paper's normal jet
+    assert "| 4.90 |" in page  # the paper's severe jet
+    trend = page.split("## With severity (3d-coarse)")[1]
+    assert "| peak jet velocity (m/s) | 1.40 | 4.10 | yes |" in trend
+    assert "| AVA by continuity (cm^2) | 2.90 | 0.60 | yes |" in trend
+    assert "| geometric AVA (cm^2) | — | — | no |" in trend  # missing numbers are dashes, never a rise
