@@ -37,6 +37,7 @@ import numpy as np
 
 from solver.errors import InputError
 from solver.geometry.left_heart import LeftHeart, cap_holes
+from solver.geometry.winding import winding_number
 from solver.structure.mesh import TriangleMesh, face_geometry, grid_surface
 
 #: Outlet plug: length and distance of its centre upstream of the aortic outlet ring (mm).
@@ -50,21 +51,6 @@ def _min_distance(a: np.ndarray, b: np.ndarray) -> float:
     from scipy.spatial import cKDTree
 
     return float(cKDTree(b).query(a, k=1)[0].min())
-
-
-def _winding(points: np.ndarray, mesh: TriangleMesh) -> np.ndarray:
-    """Generalised winding number of points about a closed triangle mesh (Van Oosterom-Strackee)."""
-    x = mesh.nodes[mesh.faces]
-    out = np.zeros(len(points))
-    for k in range(0, len(points), 64):
-        q = points[k:k + 64, None]
-        a, b, c = x[None, :, 0] - q, x[None, :, 1] - q, x[None, :, 2] - q
-        la, lb, lc = (np.linalg.norm(v, axis=2) for v in (a, b, c))
-        num = np.einsum("pfi,pfi->pf", a, np.cross(b, c))
-        den = (la * lb * lc + np.einsum("pfi,pfi->pf", a, b) * lc + np.einsum("pfi,pfi->pf", b, c) * la
-               + np.einsum("pfi,pfi->pf", c, a) * lb)
-        out[k:k + 64] = np.arctan2(num, den).sum(axis=1) / (2 * np.pi)
-    return out
 
 
 def _check_length(length_mm: float) -> float:
@@ -122,7 +108,8 @@ def vein_tubes(heart: LeftHeart, length_mm: float = 12.0) -> list[TriangleMesh]:
         rad = np.linalg.norm(rel - s_la[:, None] * d, axis=1)
         inside = (rad < r_pv) & (s_la > s_ring.min()) & (s_la < L)
         beside = (rad < r_pv + gap) & (s_la > s_ring.max()) & (s_la < L + gap)
-        if inside.any() or beside.any() or (np.abs(_winding(outer, la_closed)) > 0.5).any():
+        enters = (np.abs(winding_number(outer, la_closed.nodes, la_closed.faces)) > 0.5).any()
+        if inside.any() or beside.any() or enters:
             raise InputError(f"Pulmonary vein {k} runs into the atrium.", field="pv_polar_deg")
         for name, nodes in others.items():
             if _min_distance(outer, nodes) < clearance:

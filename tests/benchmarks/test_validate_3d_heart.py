@@ -22,7 +22,7 @@ def test_page_sets_runs_beside_the_paper_and_the_0d_level(tmp_path):
     (tmp_path / "3d-coarse-severe.json").write_text(json.dumps(_summary(4.1, 40.0, 0.6)))
     page = V.render(tmp_path)
     assert "## normal" in page and "## severe" in page and "## mild" not in page
-    row = next(line for line in page.splitlines() if line.startswith("| peak jet velocity") and "1.40" in line)
+    row = next(ln for ln in page.splitlines() if ln.startswith("| peak jet velocity") and "1.40" in ln)
     assert "| 1.50 |" in row  # the paper's normal jet
     assert "| 4.90 |" in page  # the paper's severe jet
     trend = page.split("## With severity (3d-coarse)")[1]

@@ -7,16 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from solver.coupling.heart_sensors import (
-    DiscFlux,
-    PointProbes,
-    centred_speed_squared,
-    close_loops,
-    region_mask,
-    winding_number,
-)
+from solver.coupling.heart_sensors import DiscFlux, PointProbes, centred_speed_squared, region_mask
 from solver.errors import InputError
 from solver.fluid import FluidParameters, FluidSolver, TimeStepping
+from solver.geometry.winding import close_loops, winding_number
 from solver.grid import Box
 from solver.structure.mesh import icosphere
 

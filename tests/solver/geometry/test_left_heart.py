@@ -14,6 +14,7 @@ import pytest
 
 from solver.errors import InputError
 from solver.geometry import LeftHeartParameters, cap_holes, left_heart
+from solver.geometry.winding import winding_number
 from solver.structure.mesh import enclosed_volume, face_geometry
 
 P0 = LeftHeartParameters()
@@ -30,18 +31,7 @@ def heart3():
 
 
 def _winding(points: np.ndarray, mesh) -> np.ndarray:
-    """Generalised winding number of points w.r.t. a closed triangle mesh (Van Oosterom-Strackee)."""
-    x = mesh.nodes[mesh.faces]
-    out = np.zeros(len(points))
-    for k in range(0, len(points), 200):
-        q = points[k:k + 200, None]
-        a, b, c = x[None, :, 0] - q, x[None, :, 1] - q, x[None, :, 2] - q
-        la, lb, lc = (np.linalg.norm(v, axis=2) for v in (a, b, c))
-        num = np.einsum("pfi,pfi->pf", a, np.cross(b, c))
-        den = (la * lb * lc + np.einsum("pfi,pfi->pf", a, b) * lc + np.einsum("pfi,pfi->pf", b, c) * la
-               + np.einsum("pfi,pfi->pf", c, a) * lb)
-        out[k:k + 200] = np.arctan2(num, den).sum(axis=1) / (2 * np.pi)
-    return out
+    return winding_number(points, mesh.nodes, mesh.faces)
 
 
 def _closed(h):
