@@ -77,12 +77,14 @@ class HeartSceneParameters:
     apex_clamp_mm: float = 4.0
     ib_iterations: int = 4
     #: the held shell behind the rigid walls, from/to this many cells off the wall (heart_walls)
-    shell_inner_cells: float = 0.5
+    shell_inner_cells: float = 1.0
     shell_outer_cells: float = 3.0
     bulk_modulus_kPa: float = 1000.0
     venous_pressure_mmHg: float = 8.0
     vein_tube_mm: float = 12.0
     threads: int = 0
+    #: mesh spacing of the rigid walls (markers at their face centroids); None: ``spacing_mm``
+    wall_mesh_mm: float | None = None
     geometry: LeftHeartParameters = field(default_factory=LeftHeartParameters)
 
     def __post_init__(self) -> None:
@@ -159,10 +161,11 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
                                              density_kg_per_m3=RHO_BLOOD),
                         stepping, threads=p.threads, planner_effort="FFTW_ESTIMATE")
     # ---- rigid walls and valves (direct forcing), the fluid held behind them -----------------------
-    la = heart.la_endocardium
-    base_mesh = _base_faces(heart)
-    tubes = vein_tubes(heart, p.vein_tube_mm)
-    rigid = [RigidBody(base_mesh), RigidBody(la), RigidBody(heart.aorta)]
+    walls_heart = heart if p.wall_mesh_mm is None else left_heart(p.geometry, spacing_mm=p.wall_mesh_mm)
+    la = walls_heart.la_endocardium
+    base_mesh = _base_faces(walls_heart)
+    tubes = vein_tubes(walls_heart, p.vein_tube_mm)
+    rigid = [RigidBody(base_mesh), RigidBody(la), RigidBody(walls_heart.aorta)]
     rigid += [RigidBody(t) for t in tubes]
     lumens = {"la": region_mask(box, la.nodes, la.faces),
               "aorta": region_mask(box, heart.aorta.nodes, heart.aorta.faces),

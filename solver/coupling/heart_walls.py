@@ -12,14 +12,26 @@ cavity (the masks given) and farther than ``clearance`` cells from the moving my
 staggered velocity point is forced (``u* = 0`` exactly, registered before the IB) when both cells
 it separates are in the shell.
 
-Measured in the left-heart scene at 2.5 mm (30 steps from rest, the Windkessel's 80 mmHg pushed into
-the closed aorta; flux along the aorta from its outlet to its root): with the shell from ``inner = 1``
-cell out, 32 mL/s entered the outlet and 26 of it left through the wall, along a free one-cell
-channel between the wall and the shell (the aortic probe reached 51 mmHg); from the wall itself
-(``inner = 0``, the default: the outer half of the direct forcing's diffuse layer is at rest anyway)
-the flux is 5.4-7.1 mL/s all along (what the closed aortic cusps let through) and the aorta holds the
-pressure (89 mmHg in the start-up transient). A second projection after each step with the shell
-held at rest again changed nothing (32.5 vs 32.5 mL/s) and was dropped.
+Measured in the left-heart scene at 2.5 mm, normal valve, from rest (the Windkessel's 80 mmHg pushed
+into the closed aorta; the leak is the flux the outlet plug draws in from the bath, less what the
+closed cusps let into the LV; 4 forcing sweeps unless said):
+
+- ``inner = 1`` cell (the scene's value): 32 mL/s entered the outlet at 3.4 ms, 26 of it leaving
+  through the wall into the free one-cell channel between wall and shell and along it to the bath;
+  at 40 ms 83 mL/s, spread along the whole aorta (the aortic probe at 70 mmHg). Stable through
+  diastole and into systole (0.385 s run).
+- ``inner = 0.75``: 52 mL/s at 40 ms (16 through the cusps); ``inner = 0.5``: 18 at 3.4 ms, but the
+  near-wall flow blew up at 25-36 ms (with 2 sweeps it had not by 40 ms, leaking 49 mL/s);
+  ``inner = 0``: 5-7 mL/s at 3.4 ms and 89 mmHg held, blowing up within 18 ms in the ascending aorta
+  (the shell and the MLS forcing both act on the points next to the wall, in either order of the
+  two).
+- Walls meshed at 1.25 mm instead of 2.5 (four times the markers; ``wall_mesh_mm``), ``inner = 1``:
+  45 instead of 83 mL/s at 40 ms. A second direct-forcing layer a cell behind the wall: 27 instead
+  of 32 at 3.4 ms. A second projection after each step with the shell held again: no change.
+
+So the diffuse direct-forcing wall leaks under the aortic pressure at these grids whatever is held
+behind it, and what would seal it (holding the fluid at the wall itself) is unstable here. The leak
+is the coupled levels' largest error (``docs/left-heart.md``).
 """
 
 from __future__ import annotations
