@@ -116,7 +116,7 @@ OUTPUTS_3D_HEART = frozenset({
 #: error (``make validate`` writes them): they run from the CLI and the tests.
 _HEART_LIMITS = (
     "NOT YET VALIDATED (issue #8 open; not offered to jobs): the rigid LA, aorta and base leak blood "
-    "through their diffuse immersed-boundary walls (about 30 mL/s out of the aorta at 80 mmHg at 2.5 mm), "
+    "through their diffuse immersed-boundary walls (30-80 mL/s out of the aorta at 70-80 mmHg at 2.5 mm), "
     "the valve plane is fixed, the leaflets are reduced-order (one opening coordinate each), two beats "
     "from rest with the first discarded. See docs/left-heart.md."
 )
