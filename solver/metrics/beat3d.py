@@ -488,3 +488,23 @@ def beat_metrics(series: dict[str, np.ndarray], period_s: float, discard_beats: 
         "beats_used": beats - discard,
         "beats_recorded": beats,
     }
+
+
+def window_metrics(series: dict[str, np.ndarray], end_s: float, lvot_area_m2: float | None = None, *,
+                   density_kg_per_m3: float = RHO) -> dict[str, Any]:
+    """The per-beat scalars of :func:`beat_metrics` over one window of the record, from its first sample
+    to ``end_s``: for a run that stopped before finishing its first beat but after its first ejection.
+    The systolic numbers (jet, TPD, AVA, peak pressures, ejected volume) are whole; those that need the
+    whole cycle (EDV, EF, cardiac output, beat means) cover the window only. No phase averaging, no
+    E/A waves. Returns ``{"metrics", "grades", "window_s"}``."""
+    t = np.asarray(series.get("t_s", []), dtype=float)
+    if t.size < 2:
+        raise InputError("the record has fewer than two samples", field="t_s")
+    start = float(t[0])
+    if not (math.isfinite(end_s) and start < end_s <= float(t[-1]) + 1e-12):
+        raise InputError(f"end_s must lie within the record ({start:.4g} to {t[-1]:.4g} s)", field="end_s")
+    t, x, _ = _validated(series, end_s - start, 0, 0.0, lvot_area_m2)
+    m, _cut = _one_beat(t, x, start, float(end_s), 0, density_kg_per_m3,
+                        None if lvot_area_m2 is None else lvot_area_m2 * 1e4)
+    metrics = {k: float(v) for k, v in m.items() if math.isfinite(v)}
+    return {"metrics": metrics, "grades": grade_all(metrics), "window_s": [start, float(end_s)]}

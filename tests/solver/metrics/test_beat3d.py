@@ -313,3 +313,23 @@ def test_beat_without_ejection_and_bad_scalars_are_refused():
         with pytest.raises(InputError) as e:
             beat_metrics(ok, **kwargs)
         assert e.value.field == field
+
+
+def test_window_metrics_of_a_record_cut_before_its_first_beat_ends():
+    """A run that stopped at 0.6 of its first beat, after the ejection (0.1-0.4 T): the systolic numbers
+    are those of the whole beat, with the same closed forms."""
+    from solver.metrics.beat3d import window_metrics
+
+    rec = _record(beats=1, first_beat_differs=False)
+    keep = rec["t_s"] <= 0.6 * T
+    cut = {k: v[keep] for k, v in rec.items()}
+    out = window_metrics(cut, float(cut["t_s"][-1]), lvot_area_m2=A_LVOT)
+    m = out["metrics"]
+    whole = beat_metrics(_record(beats=2, first_beat_differs=False), T, discard_beats=1,
+                         lvot_area_m2=A_LVOT)["metrics"]
+    for key in ("stroke_volume_forward_mL", "jet_velocity_peak_m_per_s", "tpd_mean_mmHg", "ava_cm2",
+                "lv_pressure_peak_mmHg", "ejection_time_s"):
+        assert m[key] == pytest.approx(whole[key], rel=2e-3), key
+    assert out["grades"] and out["window_s"][1] == pytest.approx(0.6 * T, abs=2e-3)
+    with pytest.raises(InputError, match="end_s"):
+        window_metrics(cut, 2.0 * T)
