@@ -139,12 +139,58 @@ def _box(heart: LeftHeart, spacing_mm: float) -> Box:
     return Box((nx, ny, nz), (nx * h, ny * h, nz * h), {"z-": Open()}, origin=(ox, oy, oz))
 
 
+def _sensors(heart: LeftHeart, box: Box, lumens: dict[str, np.ndarray], shell: WallShell, dt_solid: float,
+             period: float) -> dict[str, Any]:
+    """Probes (LA centre, mid-LV on its axis, ascending aorta), discs (mitral annulus, aortic annulus, LVOT),
+    the cavity and jet masks, and the scene's constants the run needs."""
+    h = box.spacing[0]
+    cl = heart.aorta_centreline
+    hp = heart.params
+    mitral_c = 1e-3 * hp.mitral_centre_mm
+    mitral_n = -np.asarray(hp.mitral_axis, dtype=float)
+    aortic_c = 1e-3 * hp.aortic_centre_mm
+    aortic_n = cl.tangents[0]
+    # LA -> LV: the LA centre lies on the side the flow comes from
+    if float((1e-3 * hp.la_centre_mm - mitral_c) @ mitral_n) > 0.0:
+        mitral_n = -mitral_n
+    r_m, r_a = 0.5e-3 * hp.mitral_diameter_mm, 0.5e-3 * hp.aortic_diameter_mm
+    lv_probe = 1e-3 * np.array([hp.lv_axis_x_mm, hp.lv_axis_y_mm,
+                                hp.lv_apex_z_mm + 0.55 * (hp.base_z_mm - hp.lv_apex_z_mm)])
+    s_probe = cl.arc_length[0] + 1e-3 * (hp.sinus_height_mm + 0.5 * hp.ascending_length_mm)
+    ao_probe = cl.points[int(np.searchsorted(cl.arc_length, s_probe))]
+    la_probe = 1e-3 * hp.la_centre_mm
+    probes = PointProbes(box, np.stack([la_probe, lv_probe, ao_probe]), RHO_BLOOD)
+    lvot_c = aortic_c - (0.5e-3 * hp.lvot_length_mm + 1.5 * h) * aortic_n
+    lvot = DiscFlux(box, lvot_c, aortic_n, r_a)
+    sensors: dict[str, Any] = {
+        "probes": probes,
+        "mitral": DiscFlux(box, mitral_c, mitral_n, r_m),
+        "aortic": DiscFlux(box, aortic_c, aortic_n, r_a),
+        "lvot": lvot,
+        "masks": {**lumens, "shell": shell.cells},
+        "dt_solid_s": dt_solid,
+        "v_la_m3": 1e-6 * heart.la_cavity_volume_ml(),
+        "period_s": period,
+    }
+    s_stj = cl.arc_length[0] + 1e-3 * (hp.sinus_height_mm + hp.lvot_length_mm)
+    root = cl.segment == 0
+    near = root & (cl.arc_length <= s_stj)
+    XC = np.stack(np.meshgrid(*(box.centres(a) for a in range(3)), indexing="ij"), axis=-1)
+    jet = np.zeros(box.cells, dtype=bool)
+    for k in np.nonzero(near)[0]:
+        d = XC - cl.points[k]
+        along = d @ cl.tangents[k]
+        radial = np.linalg.norm(d - along[..., None] * cl.tangents[k], axis=-1)
+        jet |= (np.abs(along) <= 0.5 * h) & (radial < cl.radii[k])
+    sensors["masks"]["jet"] = jet & sensors["masks"]["aorta"]
+    return sensors
+
+
 def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) -> HeartScene:
     """Assemble the coupled scene for ``case`` at rest (t = 0, the start of the Bachmann stimulus)."""
     p = params if params is not None else HeartSceneParameters()
     heart = left_heart(p.geometry, spacing_mm=p.spacing_mm)
     box = _box(heart, p.spacing_mm)
-    h = box.spacing[0]
     circ = ModelParams().with_case(case)
     period = 60.0 / case.heart_rate_bpm
 
@@ -210,45 +256,7 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
     # ---- EP -----------------------------------------------------------------------------------------
     ep = HeartEP(heart, HeartEPParameters(heart_rate_bpm=case.heart_rate_bpm))
 
-    # ---- sensors ------------------------------------------------------------------------------------
-    hp = heart.params
-    mitral_c = 1e-3 * hp.mitral_centre_mm
-    mitral_n = -np.asarray(hp.mitral_axis, dtype=float)  # LA -> LV  (check sign at build: see below)
-    aortic_c = 1e-3 * hp.aortic_centre_mm
-    aortic_n = cl.tangents[0]
-    # mitral axis sign: the LA centre lies on the side the flow comes from
-    if float((1e-3 * hp.la_centre_mm - mitral_c) @ mitral_n) > 0.0:
-        mitral_n = -mitral_n
-    r_m, r_a = 0.5e-3 * hp.mitral_diameter_mm, 0.5e-3 * hp.aortic_diameter_mm
-    lv_probe = 1e-3 * np.array([hp.lv_axis_x_mm, hp.lv_axis_y_mm,
-                                hp.lv_apex_z_mm + 0.55 * (hp.base_z_mm - hp.lv_apex_z_mm)])
-    s_probe = cl.arc_length[0] + 1e-3 * (hp.sinus_height_mm + 0.5 * hp.ascending_length_mm)
-    ao_probe = cl.points[int(np.searchsorted(cl.arc_length, s_probe))]
-    la_probe = 1e-3 * hp.la_centre_mm
-    probes = PointProbes(box, np.stack([la_probe, lv_probe, ao_probe]), RHO_BLOOD)
-    lvot_c = aortic_c - (0.5e-3 * hp.lvot_length_mm + 1.5 * h) * aortic_n
-    lvot = DiscFlux(box, lvot_c, aortic_n, r_a)
-    sensors: dict[str, Any] = {
-        "probes": probes,
-        "mitral": DiscFlux(box, mitral_c + 1.0 * h * mitral_n * 0.0, mitral_n, r_m),
-        "aortic": DiscFlux(box, aortic_c, aortic_n, r_a),
-        "lvot": lvot,
-        "masks": {**lumens, "shell": shell.cells},
-        "dt_solid_s": dt_solid,
-        "v_la_m3": 1e-6 * heart.la_cavity_volume_ml(),
-        "period_s": period,
-    }
-    s_stj = cl.arc_length[0] + 1e-3 * (hp.sinus_height_mm + hp.lvot_length_mm)
-    root = cl.segment == 0
-    near = root & (cl.arc_length <= s_stj)
-    XC = np.stack(np.meshgrid(*(box.centres(a) for a in range(3)), indexing="ij"), axis=-1)
-    jet = np.zeros(box.cells, dtype=bool)
-    for k in np.nonzero(near)[0]:
-        d = XC - cl.points[k]
-        along = d @ cl.tangents[k]
-        radial = np.linalg.norm(d - along[..., None] * cl.tangents[k], axis=-1)
-        jet |= (np.abs(along) <= 0.5 * h) & (radial < cl.radii[k])
-    sensors["masks"]["jet"] = jet & sensors["masks"]["aorta"]
+    sensors = _sensors(heart, box, lumens, shell, dt_solid, period)
     return HeartScene(case=case, params=p, heart=heart, box=box, fluid=fluid, solid=solid,
                       myocardium=immersed, ep=ep, valves=valves, ib=ib, inlets=inlets, outlet=outlet,
                       windkessel=wk, sensors=sensors, rigid=rigid)
