@@ -149,13 +149,59 @@ def advance_networks(networks: list[SpringNetwork], dt: float, loads: list[np.nd
     return [futures[k].result() for k in range(len(networks))]
 
 
-class ImmersedMembranes:
+class PeskinHooks:
+    """The part every Peskin-type immersed body shares: registration on a fluid (the spreading forcing
+    and the position update after each step) and ``u^n``, the fluid velocity the next step's midpoint
+    interpolates. Subclasses set ``box`` and ``_what`` (for messages) and define ``__call__`` and
+    ``_after_step``; :meth:`_allocate` adds their own per-fluid arrays."""
+
+    box: Box
+    _what = "body"
+    _were = "was"
+    _fluid: FluidSolver | None = None
+    _alpha0 = 1.0
+    _ready_step = -1
+    _u_old: list[np.ndarray]
+
+    def _allocate(self, fluid: FluidSolver) -> None:
+        """Per-fluid work arrays beyond ``u^n`` (none here)."""
+
+    def attach(self, fluid: FluidSolver) -> None:
+        """Register the spreading forcing and the position update (post-step hook) on ``fluid``; the
+        fluid's velocity at this moment is ``u^0`` (set it before attaching, or call :meth:`sync`)."""
+        if fluid.box is not self.box and fluid.box.cells != self.box.cells:
+            raise InputError(f"The {self._what} {self._were} built for another box.", field="box")
+        self._fluid = fluid
+        self._alpha0 = fluid.stepping.coefficients.alpha[0]
+        self._u_old = [np.zeros(fluid.box.padded_shape) for _ in range(3)]
+        self._allocate(fluid)
+        self.sync()
+        fluid.add_forcing(self)  # type: ignore[arg-type]
+        fluid.add_post_step(self._after_step)
+
+    def sync(self) -> None:
+        """Take the fluid's current velocity as ``u^n`` (after changing it outside ``advance``)."""
+        fl = self._fluid
+        if fl is None:
+            raise InputError(f"attach the {self._what} to a fluid first.", field="fluid")
+        for c, name in enumerate("uvw"):
+            np.copyto(self._u_old[c], fl.padded[name])
+        self._ready_step = fl.step_count
+
+    def _after_step(self, fluid: FluidSolver, step: int, time_s: float, dt_s: float) -> None:
+        raise NotImplementedError
+
+
+class ImmersedMembranes(PeskinHooks):
     """Peskin-type immersed boundary for spring networks (see the module docstring); register with
     :meth:`attach` (before any direct-forcing IB of rigid bodies, so that its force is honoured).
 
     After every fluid step the networks' ``x`` hold ``X^{n+1}`` and ``v`` the nodes' velocity of the
     step; ``volumes_m3`` the enclosed volume of each closed network (NaN for open ones) at ``X*``.
     """
+
+    _what = "membranes"
+    _were = "were"
 
     def __init__(self, box: Box, networks: list[SpringNetwork], density_kg_per_m3: float,
                  volume_modulus_Pa: float = 0.0):
@@ -182,31 +228,7 @@ class ImmersedMembranes:
             self._state.append(_NodeState.empty(net, 1.0 / (self.density * box.cell_volume), v_ref, closed))
         self.volumes_m3 = np.full(len(networks), np.nan)
         self.elastic_energy_J = 0.0
-        self._u_old: list[np.ndarray] = []
-        self._fluid: FluidSolver | None = None
-        self._alpha0 = 1.0
-        self._ready_step = -1
-
-    def attach(self, fluid: FluidSolver) -> None:
-        """Register the spreading forcing and the position update (post-step hook) on ``fluid``; the
-        fluid's velocity at this moment is ``u^0`` (set it before attaching, or call :meth:`sync`)."""
-        if fluid.box is not self.box and fluid.box.cells != self.box.cells:
-            raise InputError("The membranes were built for another box.", field="box")
-        self._fluid = fluid
-        self._alpha0 = fluid.stepping.coefficients.alpha[0]
-        self._u_old = [np.zeros(fluid.box.padded_shape) for _ in range(3)]
-        self.sync()
-        fluid.add_forcing(self)
-        fluid.add_post_step(self._after_step)
-
-    def sync(self) -> None:
-        """Take the fluid's current velocity as ``u^n`` (after changing it outside ``advance``)."""
-        fl = self._fluid
-        if fl is None:
-            raise InputError("attach the membranes to a fluid first.", field="fluid")
-        for c, name in enumerate("uvw"):
-            np.copyto(self._u_old[c], fl.padded[name])
-        self._ready_step = fl.step_count
+        self._u_old = []
 
     def _stencils(self, st: _NodeState, X: np.ndarray) -> None:
         for f in "uvw":

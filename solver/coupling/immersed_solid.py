@@ -69,7 +69,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from solver.coupling.fsi import ImmersedMembranes
+from solver.coupling.fsi import ImmersedMembranes, PeskinHooks
 from solver.errors import InputError, SolverDiverged
 from solver.fluid import FluidSolver, Substep
 from solver.grid.box import Box
@@ -83,7 +83,7 @@ TensionLike = np.ndarray | Callable[[float], "np.ndarray | None"] | None
 ExtraForces = Callable[[np.ndarray, np.ndarray], None]
 
 
-class ImmersedSolid:
+class ImmersedSolid(PeskinHooks):
     """Peskin-type immersed boundary of a :class:`TetSolid` (module docstring); register with
     :meth:`attach` (before any direct-forcing IB of rigid bodies, so that its force is honoured).
 
@@ -95,6 +95,8 @@ class ImmersedSolid:
     :class:`SolverDiverged` (cause ``"nan"``) on non-finite nodes and (``"inverted"``) when a tet's
     ``det F <= 0`` at a midpoint.
     """
+
+    _what = "solid"
 
     def __init__(self, box: Box, solid: TetSolid, density_kg_per_m3: float, tension: TensionLike = None):
         if not (math.isfinite(density_kg_per_m3) and density_kg_per_m3 > 0.0):
@@ -126,11 +128,8 @@ class ImmersedSolid:
         self._tension_fn: Callable[[float], np.ndarray | None] | None = None
         self._active = False
         self.elastic_energy_J = 0.0
-        self._u_old: list[np.ndarray] = []
+        self._u_old = []
         self._grid: list[np.ndarray] = []
-        self._fluid: FluidSolver | None = None
-        self._alpha0 = 1.0
-        self._ready_step = -1
         if callable(tension):
             self._tension_fn = tension
         elif tension is not None:
@@ -162,27 +161,8 @@ class ImmersedSolid:
         return self._ta_Pa / 1e3 if self._active else None
 
     # ---- coupling -----------------------------------------------------------------------------
-    def attach(self, fluid: FluidSolver) -> None:
-        """Register the spreading forcing and the position update (post-step hook) on ``fluid``; the
-        fluid's velocity at this moment is ``u^0`` (set it before attaching, or call :meth:`sync`)."""
-        if fluid.box is not self.box and fluid.box.cells != self.box.cells:
-            raise InputError("The solid was built for another box.", field="box")
-        self._fluid = fluid
-        self._alpha0 = fluid.stepping.coefficients.alpha[0]
-        self._u_old = [np.zeros(fluid.box.padded_shape) for _ in range(3)]
+    def _allocate(self, fluid: FluidSolver) -> None:
         self._grid = [np.zeros(fluid.box.padded_shape) for _ in range(3)]
-        self.sync()
-        fluid.add_forcing(self)
-        fluid.add_post_step(self._after_step)
-
-    def sync(self) -> None:
-        """Take the fluid's current velocity as ``u^n`` (after changing it outside ``advance``)."""
-        fl = self._fluid
-        if fl is None:
-            raise InputError("attach the solid to a fluid first.", field="fluid")
-        for c, name in enumerate("uvw"):
-            np.copyto(self._u_old[c], fl.padded[name])
-        self._ready_step = fl.step_count
 
     def _stencils(self, X: np.ndarray) -> None:
         st, ph = self._st, self._phi
