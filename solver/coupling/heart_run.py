@@ -23,8 +23,9 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -43,11 +44,30 @@ SERIES = ("t_s", "dt_s", "p_la_Pa", "p_lv_Pa", "p_ao_Pa", "q_mv_m3_per_s", "q_av
           "q_in_m3_per_s", "p_wk_Pa", "ta_lv_kPa", "q_mitral", "q_aortic")
 
 
+class Observer(Protocol):
+    """Something that watches a run (a snapshot at peak systole, say) and survives its checkpoints:
+    ``attach(run)`` once, before the first step (it may add post-step hooks to ``run.scene.fluid``);
+    ``state()`` its arrays under its own keys, written with the run's checkpoint; ``restore(state)``
+    given the checkpoint's arrays whose keys start with ``prefix``."""
+
+    prefix: str
+
+    def attach(self, run: HeartRun) -> None: ...
+
+    def state(self) -> dict[str, np.ndarray]: ...
+
+    def restore(self, st: dict[str, np.ndarray]) -> None: ...
+
+
 class HeartRun:
     """A coupled run in progress: the scene, its hooks and its records (see the module docstring)."""
 
-    def __init__(self, scene: HeartScene):
+    def __init__(self, scene: HeartScene, observers: Sequence[Observer] = ()):
         self.scene = scene
+        self.observers = list(observers)
+        for ob in self.observers:
+            if not ob.prefix.startswith("obs_"):
+                raise InputError("An observer's prefix must start with 'obs_'.", field="observers")
         self.rec: dict[str, list[float]] = {k: [] for k in SERIES}
         fl = scene.fluid
         self._sq = np.zeros(scene.box.cells)
@@ -60,6 +80,8 @@ class HeartRun:
         fl.add_post_step(self._ep)
         fl.add_post_step(self._sample)
         self._ep(fl, fl.step_count - 1, fl.time_s, 0.0)
+        for ob in self.observers:
+            ob.attach(self)
 
     # ---- hooks ----------------------------------------------------------------------------------
     def _valves(self, fl: FluidSolver, step: int, time_s: float, dt_s: float) -> None:
@@ -111,6 +133,8 @@ class HeartRun:
         for k, end in enumerate(self._ends()):
             st.update({f"end{k}_{key}": np.asarray(v, dtype=float) for key, v in end.state().items()})
         st.update({f"rec_{k}": np.asarray(v) for k, v in self.rec.items()})
+        for ob in self.observers:
+            st.update({k: np.asarray(v) for k, v in ob.state().items() if k.startswith(ob.prefix)})
         return st
 
     def restore(self, st: dict[str, np.ndarray]) -> None:
@@ -130,6 +154,8 @@ class HeartRun:
         self.rec = {k: list(map(float, st[f"rec_{k}"])) for k in SERIES}
         sc.myocardium.sync()
         sc.myocardium.set_tension(sc.ep.tension_kPa()["lv"])
+        for ob in self.observers:
+            ob.restore({k: v for k, v in st.items() if k.startswith(ob.prefix)})
 
     def series(self) -> dict[str, np.ndarray]:
         return {k: np.asarray(v) for k, v in self.rec.items()}
@@ -157,18 +183,21 @@ def _save(path: Path, st: dict[str, np.ndarray]) -> None:
 def run_heart(case: Case, beats: float = 2.0, params: HeartSceneParameters | None = None,
               progress: ProgressFn | None = None, should_cancel: CancelFn | None = None,
               checkpoint_path: str | Path | None = None, checkpoint_every_s: float = 60.0,
-              chunk_s: float = 0.01, stop_after_s: float | None = None) -> HeartRun:
+              chunk_s: float = 0.01, stop_after_s: float | None = None,
+              observers: Sequence[Observer] = ()) -> HeartRun:
     """Run ``beats`` heart beats of ``case`` from rest and return the run (records in ``.series()``).
 
     ``checkpoint_path``: resume from it if it exists, and write it every ``checkpoint_every_s`` of wall
     time and at the end. ``stop_after_s`` (wall seconds, tests) stops early after a chunk, as a
-    killed worker would, leaving the checkpoint. Raises InputError, SolverDiverged, Cancelled."""
+    killed worker would, leaving the checkpoint. ``observers`` (:class:`Observer`) are attached
+    before the first step and saved and restored with the checkpoints.
+    Raises InputError, SolverDiverged, Cancelled."""
     if not (math.isfinite(beats) and 0.0 < beats <= 20.0):
         raise InputError("beats must be in (0, 20].", field="beats")
     if not (math.isfinite(chunk_s) and 0.0 < chunk_s <= 0.1):
         raise InputError("chunk_s must be in (0, 0.1] s.", field="chunk_s")
     scene = build_heart_scene(case, params)
-    run = HeartRun(scene)
+    run = HeartRun(scene, observers)
     path = Path(checkpoint_path) if checkpoint_path is not None else None
     if path is not None and path.exists():
         with np.load(path) as z:
@@ -194,4 +223,4 @@ def run_heart(case: Case, beats: float = 2.0, params: HeartSceneParameters | Non
     return run
 
 
-__all__ = ["SERIES", "HeartRun", "run_heart", "MMHG"]
+__all__ = ["SERIES", "HeartRun", "Observer", "run_heart", "MMHG"]
