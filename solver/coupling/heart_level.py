@@ -9,7 +9,11 @@ packages the records as the :class:`solver.result.SimulationResult` every level 
   the 0D level's names (``P_LV_mmHg``, ``P_Ao_mmHg``, ``P_LA_mmHg``, ``V_LV_mL``, ``Q_aortic_mL_per_s``,
   ...), so the Wiggers diagram and the PV loop are the 3D run's own;
 - ``metrics``: ``beat_metrics``' scalars (the 0D level's names where the quantity is the same);
-- ``fields["heart_timeseries"]``: every fluid step's sample;
+- ``fields["heart_timeseries"]``: every fluid step's sample; ``fields["heart_snapshot"]``: the kept beat's
+  peak-systole WSS on the aorta and the leaflets, the symmetry plane's velocity and pressure, the
+  transmembrane potential snapshots (:class:`solver.coupling.heart_snapshot.HeartSnapshot`, written by
+  :mod:`solver.output.heart_fields`), and from them the metrics ``max_wss_aorta_Pa`` and
+  ``max_wss_leaflets_Pa``;
 - ``convergence``: beats run and kept, steps, cells, the beat-to-beat spread of each metric.
 
 Checkpoints: the worker passes ``checkpoint_path`` (``<results>/checkpoints/<content hash>.npz``); a
@@ -48,16 +52,21 @@ def run_heart_level(case: Case, fidelity: str, spacing_mm: float, progress: Prog
     """Run the coupled scene at ``spacing_mm`` over ``beats`` beats and return it as ``fidelity``."""
     from solver.coupling.heart_run import run_heart
     from solver.coupling.heart_scene import MMHG, HeartSceneParameters
+    from solver.coupling.heart_snapshot import HeartSnapshot
     from solver.metrics.beat3d import SERIES as METRIC_SERIES
     from solver.metrics.beat3d import beat_metrics
+    from solver.output.heart_fields import heart_fields_writer, wss_summary_Pa
     from solver.output.provenance import provenance
 
     t0 = time.perf_counter()
     cpu0 = time.process_time()
     if checkpoint_path is not None:
         Path(checkpoint_path).parent.mkdir(parents=True, exist_ok=True)
+    period_s = 60.0 / case.heart_rate_bpm
+    snapshot = HeartSnapshot(t_from_s=(beats - 1) * period_s)  # the kept (last) beat
     run = run_heart(case, beats=float(beats), params=HeartSceneParameters(spacing_mm=spacing_mm),
-                    progress=progress, should_cancel=should_cancel, checkpoint_path=checkpoint_path)
+                    progress=progress, should_cancel=should_cancel, checkpoint_path=checkpoint_path,
+                    observers=[snapshot])
     series = run.series()
     sc = run.scene
     period = float(sc.sensors["period_s"])
@@ -80,7 +89,14 @@ def run_heart_level(case: Case, fidelity: str, spacing_mm: float, progress: Prog
     }
     ts = {k: np.asarray(v, dtype=float) for k, v in out["wiggers"].items() if k != "phase"}
     metrics = {k: float(v) for k, v in out["metrics"].items()}
-    fields: dict[str, Any] = {"heart_timeseries": series, "_writer": _fields_writer(series)}
+    snap = snapshot.fields()
+    if snapshot.taken:
+        metrics.update({k: v for k, v in wss_summary_Pa(snap).items() if np.isfinite(v)})
+    convergence["peak_snapshot"] = {"time_s": snap["peak"]["time_s"] if snapshot.taken else None,
+                                    "updates": snapshot.n_snapshots,
+                                    "wall_s": snapshot.snapshot_wall_s}
+    fields: dict[str, Any] = {"heart_timeseries": series, "heart_snapshot": snap,
+                              "_writer": _fields_writer(series, heart_fields_writer(snap))}
     if progress is not None:
         progress(1.0, "done")
     return SimulationResult(
@@ -90,13 +106,17 @@ def run_heart_level(case: Case, fidelity: str, spacing_mm: float, progress: Prog
     )
 
 
-def _fields_writer(series: dict[str, np.ndarray]) -> Callable[[Any], None]:
-    """Writes every step's sample under ``/fields/heart/timeseries`` of the result's HDF5 file."""
+def _fields_writer(series: dict[str, np.ndarray], snapshot_writer: Callable[[Any], None] | None = None
+                   ) -> Callable[[Any], None]:
+    """Writes every step's sample under ``/fields/heart/timeseries`` of the result's HDF5 file, then the
+    snapshot's fields (``snapshot_writer``, :func:`solver.output.heart_fields.heart_fields_writer`)."""
 
     def write(group: Any) -> None:
-        ts = group.create_group("heart").create_group("timeseries")
+        ts = group.require_group("heart").create_group("timeseries")
         for k, v in series.items():
             ts.create_dataset(k, data=np.asarray(v, dtype=float), compression="gzip")
+        if snapshot_writer is not None:
+            snapshot_writer(group)
 
     return write
 
