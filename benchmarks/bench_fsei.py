@@ -1,10 +1,30 @@
 """Left-heart FSEI cost model: seconds per simulated beat per level, by component, on this machine.
 
-The coupled left-heart loop does not exist yet, so this is a *component* cost model: every piece the
-loop will call is built on the level's real sizes and timed on its own, in one run, in one process,
-with the machine's memory bandwidth measured beside it; the cost of a beat is the sum of each
-component's time times how often a beat needs it ("component sum, coupling overheads not
-included": no hooks, no 0D, no exterior forcing, no output, no checkpoints).
+Two modes, each in its own section of ``docs/performance-fsei.md``.
+
+``--coupled``: the coupled left-heart loop itself (``solver.coupling.heart_scene.build_heart_scene`` +
+``heart_run.HeartRun``, normal valve) at ``--coupled-mm`` (2.5: 3d-coarse; 2.0: 3d-medium) on
+``--coupled-threads``, advanced by ``fluid.advance`` at its step cap, every forcing and post-step hook
+of the fluid and the Poisson solve wrapped by :class:`CoupledTimer` (``perf_counter`` and
+``process_time`` per part; nothing in ``solver/`` changed; the timers leave the run bit for bit as it
+was, tested): fluid (the rest of the step), Poisson, myocardium (ImmersedSolid: spreading and node
+update), IB (direct forcing of the rigid walls and leaflets), wall shell, 0D ends (plugs and their
+hooks), valves, EP, sampler. Two windows of ``--coupled-steps`` steps: from rest, and with EP advanced
+alone to ``EP_ACTIVE_MS`` and handed the fluid's time plus that offset (the LV's tension driving the
+myocardium); ``--checkpoint`` adds a window from a ``HeartRun`` checkpoint. Per beat: steps = beat /
+mean step (the cap ``sensors['dt_solid_s']``; the CFL limit is recorded beside it), times the seconds
+per step, against the 15-minute target; the fluid's share against the STREAM triad bandwidth measured
+in the same run. Measured 2026-12-12 on the shared 2-core machine (another run on one core), see the
+document; ``--write-doc`` rewrites its coupled section::
+
+    PYTHONPATH=. .venv/bin/python benchmarks/bench_fsei.py --coupled --coupled-mm 2.5 2 \\
+        --coupled-threads 1 2 --coupled-steps 30 --write-doc --json benchmarks/data/bench_fsei_coupled.json
+
+Default: a *component* cost model, written before the coupled loop existed: every piece the loop was
+to call is built on the level's real sizes and timed on its own, in one run, in one process, with the
+machine's memory bandwidth measured beside it; the cost of a beat is the sum of each component's time
+times how often a beat needs it ("component sum, coupling overheads not included": no hooks, no 0D,
+no exterior forcing, no output, no checkpoints).
 
 Levels (``LEVELS``): the paper's box (``LeftHeartParameters``: 120 x 120 x 160.3 mm) on uniform
 cells of ``h`` (``3d-coarse`` 2.5 mm, ``3d-medium`` 2.0 mm, ``3d-fine`` 1.25 mm: the cell sizes of
@@ -46,6 +66,7 @@ this module with the defaults.
     PYTHONPATH=. .venv/bin/python benchmarks/bench_fsei.py --levels 3d-coarse 3d-medium
     PYTHONPATH=. .venv/bin/python benchmarks/bench_fsei.py --write-doc   # rewrite docs/performance-fsei.md
     PYTHONPATH=. .venv/bin/python benchmarks/bench_fsei.py --tiny        # 10 mm cells, seconds (smoke test)
+    PYTHONPATH=. .venv/bin/python benchmarks/bench_fsei.py --coupled     # the coupled loop at 2.5 mm, ~40 s
 """
 
 from __future__ import annotations
@@ -78,6 +99,7 @@ from solver.electrophysiology.operators import explicit_stability_limit  # noqa:
 from solver.electrophysiology.stimulus import StimulusProtocol, StimulusSite  # noqa: E402
 from solver.electrophysiology.tension import ActiveTension  # noqa: E402
 from solver.electrophysiology.tissue import Conductivity, Monodomain  # noqa: E402
+from solver.errors import InputError, SolverDiverged  # noqa: E402
 from solver.fluid import FluidParameters, FluidSolver, Substep, TimeStepping  # noqa: E402
 from solver.geometry.left_heart import LeftHeartParameters, left_heart  # noqa: E402
 from solver.grid import Box, Open, Wall  # noqa: E402
@@ -541,19 +563,421 @@ def report(results: list[dict], meta: dict) -> str:
     return "\n".join(parts)
 
 
-def write_doc(text: str) -> None:
-    block = f"{BEGIN}\n{text}\n{END}"
+def write_doc(text: str, begin: str = BEGIN, end: str = END, heading: str = "") -> None:
+    """Replace the block between ``begin`` and ``end`` of the document (append it, after ``heading``,
+    where it is not there yet)."""
+    block = f"{begin}\n{text}\n{end}"
     if DOC.exists():
         old = DOC.read_text()
-        if BEGIN in old and END in old:
-            new = old[:old.index(BEGIN)] + block + old[old.index(END) + len(END):]
+        if begin in old and end in old:
+            new = old[:old.index(begin)] + block + old[old.index(end) + len(end):]
         else:
-            new = old.rstrip() + "\n\n" + block + "\n"
+            new = old.rstrip() + "\n\n" + (heading + "\n\n" if heading else "") + block + "\n"
     else:
         new = ("# Left-heart FSEI: cost per beat by component\n\n"
                "Written by `benchmarks/bench_fsei.py --write-doc` between the markers below.\n\n"
-               + block + "\n")
+               + (heading + "\n\n" if heading else "") + block + "\n")
     DOC.write_text(new)
+
+
+# ---- the coupled left-heart loop (the real one, timed by component) ---------------------------------
+#: the coupled loop's components, in the order of the tables; "fluid" is what the fluid step spends
+#: outside the others (tendency, predictor, divergence and correction, boundary fills, the dense
+#: forcing arrays' zeroing and adding, statistics and checks)
+COUPLED_PARTS = ("fluid", "Poisson", "myocardium", "IB", "wall shell", "0D ends", "valves", "EP", "sampler")
+COUPLED_MM = (2.5,)                  # 3d-coarse
+COUPLED_STEPS = 30
+COUPLED_WARM = 3
+#: EP advanced alone to this time for the EP-active window: the His stimulus is at 160 ms; at 200 ms (2.5 mm)
+#: 42 % of the LV is depolarised, its tension 4.8 kPa on average and 28 kPa at most (at 250 ms, 29 and 39 kPa:
+#: put at once on the resting blood, that inverted tets within 10 steps)
+EP_ACTIVE_MS = 200.0
+C_BEGIN, C_END = "<!-- bench_fsei:coupled:begin -->", "<!-- bench_fsei:coupled:end -->"
+
+
+class PartClock:
+    """Wall (``perf_counter``) and CPU (``process_time``) seconds and calls, accumulated per part."""
+
+    def __init__(self) -> None:
+        self.wall: dict[str, float] = {}
+        self.cpu: dict[str, float] = {}
+        self.calls: dict[str, int] = {}
+
+    def reset(self) -> None:
+        self.wall.clear()
+        self.cpu.clear()
+        self.calls.clear()
+
+    def timed(self, part: str, fn: Callable) -> Callable:
+        def run(*args, **kwargs):
+            c0, t0 = time.process_time(), time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.wall[part] = self.wall.get(part, 0.0) + time.perf_counter() - t0
+                self.cpu[part] = self.cpu.get(part, 0.0) + time.process_time() - c0
+                self.calls[part] = self.calls.get(part, 0) + 1
+        return run
+
+
+class TimedForcing:
+    """A fluid forcing timed under ``part``; it offers the fluid the sparse path exactly when the wrapped
+    forcing does (``sparse``, ``apply_sparse``, timed under the same part), so the step is unchanged."""
+
+    def __init__(self, clock: PartClock, part: str, inner) -> None:
+        self.inner = inner
+        self._call = clock.timed(part, inner)
+        self._sparse = clock.timed(part, inner.apply_sparse) if hasattr(inner, "apply_sparse") else None
+
+    @property
+    def sparse(self) -> bool:
+        return bool(getattr(self.inner, "sparse", False))
+
+    def __call__(self, stage: Substep) -> None:
+        self._call(stage)
+
+    def apply_sparse(self, stage: Substep, tu: np.ndarray, tv: np.ndarray, tw: np.ndarray,
+                     scale: float) -> None:
+        assert self._sparse is not None
+        self._sparse(stage, tu, tv, tw, scale)
+
+
+def _part_of(obj) -> str:
+    """The coupled part a registered forcing or post-step hook belongs to (by its type)."""
+    from solver.coupling.ends import InletEnd, OutletEnd, PressurePlug
+    from solver.coupling.heart_run import HeartRun
+    from solver.coupling.heart_walls import WallShell
+    from solver.coupling.immersed_solid import ImmersedSolid
+
+    owner = getattr(obj, "__self__", obj)
+    if isinstance(owner, ImmersedSolid):
+        return "myocardium"
+    if isinstance(owner, (PressurePlug, InletEnd, OutletEnd)):
+        return "0D ends"
+    if isinstance(owner, WallShell):
+        return "wall shell"
+    if isinstance(owner, ImmersedBoundary):
+        return "IB"
+    if isinstance(owner, HeartRun):
+        hooks = {"_valves": "valves", "_ep": "EP", "_sample": "sampler"}
+        return hooks.get(obj.__name__, f"run.{obj.__name__}")
+    return type(owner).__name__  # an unforeseen component is reported under its own name
+
+
+class CoupledTimer:
+    """Wrap every forcing and post-step hook of ``run``'s fluid and its Poisson solve (on the instance)
+    in :class:`PartClock` timers; :meth:`remove` puts the originals back. ``ep_offset_ms`` is added to the
+    time the EP hook is given (the EP-active window: EP advanced alone ahead of the fluid's clock)."""
+
+    def __init__(self, run, clock: PartClock) -> None:
+        fl = run.scene.fluid
+        self.fluid, self.clock = fl, clock
+        self.ep_offset_ms = 0.0
+        self._forcings = list(fl._forcings)
+        self._after = list(fl._forcings_after)
+        self._posts = list(fl._post_steps)
+        self.registered: dict[str, int] = {}
+        fl._forcings[:] = [self._forcing(f) for f in self._forcings]
+        fl._forcings_after[:] = [self._forcing(f) for f in self._after]
+        fl._post_steps[:] = [self._post(h) for h in self._posts]
+        pz = fl.poisson
+        pz.solve = clock.timed("Poisson", pz.solve)  # type: ignore[method-assign]
+
+    def _forcing(self, f) -> TimedForcing:
+        part = _part_of(f)
+        self.registered[part] = self.registered.get(part, 0) + 1
+        return TimedForcing(self.clock, part, f)
+
+    def _post(self, hook: Callable) -> Callable:
+        part = _part_of(hook)
+        if part != "EP":
+            return self.clock.timed(part, hook)
+
+        def shifted(fl, step: int, time_s: float, dt_s: float) -> None:
+            hook(fl, step, time_s + 1e-3 * self.ep_offset_ms, dt_s)
+        return self.clock.timed(part, shifted)
+
+    def remove(self) -> None:
+        fl = self.fluid
+        fl._forcings[:] = self._forcings
+        fl._forcings_after[:] = self._after
+        fl._post_steps[:] = self._posts
+        del fl.poisson.solve  # the class's method again
+
+
+def coupled_bytes(fluid: FluidSolver) -> dict[str, float]:
+    """Bytes one fluid step of the coupled scene moves at least (perfect cache reuse): the explicit RK3
+    step as ``bench_fluid.step_bytes`` counts it, plus the dense forcing path of each substep (the three
+    force arrays zeroed, 3A written, then added to the velocity, 3A read and 3A read and written:
+    12A per substep, A = one padded field); the forcings' own traffic (sparse, at their points) and
+    the FFTs' are not counted (the FFTs are timed on their own, ``transform_time``)."""
+    A = fluid.padded["u"].nbytes
+    return {"rk3": step_bytes(fluid), "forcing_arrays": 3 * 12 * A, "A": A}
+
+
+def _window(run, timer: CoupledTimer, steps: int, label: str, log=print) -> dict:
+    """Time ``steps`` fluid steps of the coupled run, every part apart."""
+    sc = run.scene
+    fl = sc.fluid
+    clock = timer.clock
+    dt_cap = float(fl.stepping.dt_max_s)
+    per_step: list[float] = []
+    dts: list[float] = []
+    dt_cfl: list[float] = []
+    marks = [0.0, 0.0]  # wall and CPU clock at the end of the last whole step
+    last: list[dict] = [{}, {}, {}]  # the parts' clocks then
+
+    def stamp(f, step: int, time_s: float, dt_s: float) -> None:
+        now = time.perf_counter()
+        per_step.append(now - marks[0])
+        marks[0], marks[1] = now, time.process_time()
+        last[:] = [dict(clock.wall), dict(clock.cpu), dict(clock.calls)]
+        dts.append(dt_s)
+        rate = float(f._cfl_rate)
+        dt_cfl.append(f.stepping.cfl / rate if rate > 0.0 else math.inf)
+
+    e_ref = 0.5 * float(np.prod(sc.box.lengths))  # as run_heart: kinematic, a 1 m/s scale
+    blocks0, t0_s = sc.ep._block, fl.time_s
+    fl.add_post_step(stamp)
+    clock.reset()
+    diverged = ""
+    c0 = time.process_time()
+    marks[0] = w0 = time.perf_counter()
+    try:
+        fl.advance(steps=steps, energy_reference=e_ref)
+    except SolverDiverged as err:  # reported over the steps done: the clocks as the last whole step ended
+        diverged = str(err)
+        log(f"[coupled {label}] diverged after {len(per_step)} steps: {err}", flush=True)
+    finally:
+        fl._post_steps.remove(stamp)
+    wall, cpu = marks[0] - w0, marks[1] - c0
+    steps = len(per_step)
+    if steps == 0:
+        return dict(label=label, steps=0, diverged=diverged)
+    clock.wall, clock.cpu, clock.calls = last
+    parts = {p: {"wall": clock.wall.get(p, 0.0), "cpu": clock.cpu.get(p, 0.0), "calls": clock.calls.get(p, 0)}
+             for p in COUPLED_PARTS if p != "fluid"}
+    for p in clock.wall:  # anything unforeseen
+        if p not in parts:
+            parts[p] = {"wall": clock.wall[p], "cpu": clock.cpu[p], "calls": clock.calls[p]}
+    parts["fluid"] = {"wall": wall - sum(v["wall"] for v in parts.values()),
+                      "cpu": cpu - sum(v["cpu"] for v in parts.values()), "calls": steps}
+    for v in parts.values():
+        v["share"] = v["wall"] / wall
+        v["cpu_share"] = v["cpu"] / cpu if cpu > 0 else math.nan
+    ta = sc.ep.tension_kPa()["lv"]
+    out = dict(label=label, steps=steps, t0_s=t0_s, t1_s=fl.time_s, ep_t0_ms=1e3 * t0_s + timer.ep_offset_ms,
+               ep_blocks=int(sc.ep._block - blocks0), ta_lv_mean_kPa=float(np.mean(ta)),
+               ta_lv_max_kPa=float(np.max(ta)), wall_s=wall, cpu_s=cpu, step_wall_s=wall / steps,
+               step_cpu_s=cpu / steps, step_wall_min_s=float(min(per_step)),
+               step_wall_median_s=float(np.median(per_step)), step_wall_max_s=float(max(per_step)),
+               dt_mean_s=float(np.mean(dts)), dt_min_s=float(min(dts)), dt_cap_s=dt_cap,
+               cap_bound_steps=int(sum(abs(d - dt_cap) <= 1e-9 * dt_cap for d in dts)),
+               dt_cfl_min_s=float(min(dt_cfl)), parts=parts, diverged=diverged)
+    log(f"[coupled {label}] {steps} steps in {wall:.2f} s wall ({cpu:.2f} s CPU): "
+        f"{1e3 * wall / steps:.0f} ms per step; " + ", ".join(
+            f"{p} {100 * parts[p]['share']:.0f}%" for p in COUPLED_PARTS if p in parts), flush=True)
+    return out
+
+
+def measure_coupled(h_mm: float, steps: int, warm: int, threads: int, severity: str = "normal",
+                    ep_active_ms: float = EP_ACTIVE_MS, checkpoint: Path | None = None, log=print) -> dict:
+    """The coupled scene of ``build_heart_scene`` at ``h_mm`` with ``HeartRun``'s hooks, timed by part
+    over ``steps`` fluid steps in two windows (a third from ``checkpoint`` if given):
+
+    - ``rest``: from rest after ``warm`` untimed steps (Numba compiled or loaded from its cache);
+      the LV not yet activated (EP runs its blocks all the same: its cost does not depend on the state);
+    - ``EP active``: EP then advanced alone to ``ep_active_ms`` (timed: EP ms per simulated ms) and
+      the EP hook given the fluid's time plus the offset, so that the LV's tension (rising after the
+      His stimulus at 160 ms) drives the myocardium; the fluid, valves and 0D stay where the rest
+      window left them (a state no run passes through, its costs those of a systolic step);
+    - ``checkpoint``: a ``HeartRun`` checkpoint of the same case and spacing restored, ``warm`` untimed
+      steps, then the window (a real state of a run).
+
+    The bandwidth (STREAM triad) and the Poisson transforms are measured in the same process."""
+    from solver.case import Case
+    from solver.coupling.heart_run import HeartRun
+    from solver.coupling.heart_scene import HeartSceneParameters, build_heart_scene
+
+    numba.set_num_threads(threads)
+    t0 = time.perf_counter()
+    scene = build_heart_scene(Case(severity=severity), HeartSceneParameters(spacing_mm=h_mm, threads=threads))
+    run = HeartRun(scene)
+    build = time.perf_counter() - t0
+    fl = scene.fluid
+    cells = scene.box.cells
+    period = float(scene.sensors["period_s"])
+    dt_cap = float(scene.sensors["dt_solid_s"])
+    res: dict = dict(level=f"coupled {h_mm:g} mm", h_mm=h_mm, severity=severity, cells=cells,
+                     n_cells=int(np.prod(cells)), threads=threads, build_s=build, period_s=period,
+                     dt_solid_s=dt_cap, markers=int(scene.ib.markers.n), tets=int(scene.solid.n_tets),
+                     myo_nodes=int(scene.solid.n_nodes),
+                     ep_nodes=int(scene.ep.lv.mesh.n_nodes + scene.ep.la.mesh.n_nodes),
+                     cfl=float(fl.stepping.cfl), load_start=os.getloadavg()[0])
+    log(f"[coupled {h_mm:g} mm] {cells} cells, {res['markers']} direct-forcing markers, {res['tets']} tets, "
+        f"dt cap {dt_cap * 1e6:.1f} us; scene built in {build:.1f} s", flush=True)
+    bandwidth = [triad_bandwidth(threads, repeats=4)]
+    clock = PartClock()
+    timer = CoupledTimer(run, clock)
+    res["registered"] = timer.registered
+    windows = []
+
+    def warm_then_time(label: str) -> None:
+        w0 = time.perf_counter()
+        try:
+            fl.advance(steps=warm)
+        except SolverDiverged as err:
+            log(f"[coupled {label}] diverged in the warm-up: {err}", flush=True)
+            windows.append(dict(label=label, steps=0, diverged=f"in the warm-up: {err}"))
+            return
+        warm_s = time.perf_counter() - w0  # the first window's: with Numba's compilation or cache loading
+        windows.append({**_window(run, timer, steps, label, log), "warm_s": warm_s})
+
+    try:
+        warm_then_time("rest")
+        if ep_active_ms > 0.0:
+            t_ep = 1e3 * fl.time_s
+            c0, w0 = time.process_time(), time.perf_counter()
+            scene.ep.advance_to(ep_active_ms)
+            ep_wall, ep_cpu = time.perf_counter() - w0, time.process_time() - c0
+            res["ep_alone"] = dict(from_ms=t_ep, to_ms=ep_active_ms, wall_s=ep_wall, cpu_s=ep_cpu,
+                                   wall_ms_per_ms=1e3 * ep_wall / (ep_active_ms - t_ep))
+            timer.ep_offset_ms = ep_active_ms - t_ep
+            scene.myocardium.set_tension(scene.ep.tension_kPa()["lv"])
+            warm_then_time("EP active")
+            timer.ep_offset_ms = 0.0
+        if checkpoint is not None:
+            with np.load(checkpoint) as z:
+                run.restore({k: z[k] for k in z.files})
+            warm_then_time(f"checkpoint t = {fl.time_s + warm * dt_cap:.3f} s")
+    finally:
+        timer.remove()
+    bandwidth.append(triad_bandwidth(threads, repeats=4))
+    res["triad_GBs"] = max(bandwidth) / 1e9
+    res["fft_ms"] = 1e3 * transform_time(fl, 5)
+    res["bytes"] = coupled_bytes(fl)
+    res["windows"] = windows
+    res["load_end"] = os.getloadavg()[0]
+    return res
+
+
+def coupled_beat(r: dict, w: dict) -> dict:
+    """Steps, wall minutes and CPU seconds per simulated beat of window ``w``: the beat's length over the
+    window's mean step (the cap, where the CFL did not bind), times the window's seconds per step."""
+    n = r["period_s"] / w["dt_mean_s"]
+    return dict(steps=n, wall_min=n * w["step_wall_s"] / 60.0, cpu_s=n * w["step_cpu_s"],
+                target_ratio=n * w["step_wall_s"] / TARGET_S)
+
+
+def coupled_bandwidth(r: dict, w: dict) -> dict:
+    """The fluid's share of the step (fluid + Poisson) against bytes / triad + the FFTs' time."""
+    by = r["bytes"]["rk3"] + r["bytes"]["forcing_arrays"]
+    bound = by / (r["triad_GBs"] * 1e9) + 1e-3 * r["fft_ms"]
+    fluid = (w["parts"]["fluid"]["wall"] + w["parts"]["Poisson"]["wall"]) / w["steps"]
+    return dict(bytes=by, bound_s=bound, fluid_s=fluid, ratio=fluid / bound)
+
+
+def _scene(r: dict) -> str:
+    return f"{r['h_mm']:g} mm, {r['threads']} thr."
+
+
+def coupled_report(results: list[dict], meta: dict) -> str:
+    """The coupled runs' tables (markdown): per window the step, the beat and the target ratio; the
+    shares by part; the fluid against the bandwidth; the notes (step cap, EP alone, divergences)."""
+    timed = [(r, w) for r in results for w in r["windows"] if w["steps"]]
+    lines = [
+        f"Regenerate with `{meta['command']}` ({meta['runtime_s']:.0f} s this time). Machine: "
+        f"{meta['machine']}, {meta['cpus']} CPUs, run under `nice -n {meta['nice']}`, load average "
+        f"{meta['load'][0]:.2f} at the start and {meta['load'][1]:.2f} at the end (another run held about "
+        "one core: a shared machine, so a 2-thread step waits for its slower thread); code at "
+        f"{meta['git']}. All numbers come from this one run.",
+        "",
+        "**The coupled loop itself**: `build_heart_scene` + `HeartRun` (the myocardium as an immersed "
+        "solid, 0D plugs, wall shell, direct-forcing IB of the rigid walls and the reduced-order "
+        "leaflets, the valves', EP's and the sampler's post-step hooks), advanced by `fluid.advance` "
+        "at its step cap. Every forcing and post-step hook of the fluid, and the Poisson solve, is "
+        "wrapped in a timer by the benchmark (nothing in `solver/` changed); \"fluid\" is the rest of "
+        "the step (tendency, predictor, divergence and correction, boundary fills, the dense force "
+        "arrays, statistics and checks). Windows of "
+        f"{meta['steps']} steps after {meta['warm']} untimed ones: *rest* (from rest; the LV not yet "
+        f"activated); *EP active* (EP advanced alone to {meta['ep_active_ms']:g} ms, after the His stimulus "
+        "at 160 ms, then given the fluid's time plus that offset: the LV's tension drives the "
+        "myocardium while the fluid, valves and 0D are where the rest window left them, a state no run "
+        "passes through). Per beat: steps = beat / the window's mean step; wall and CPU = steps x "
+        "the window's mean seconds per step; target (issue #8) 15 min per beat.",
+        "",
+        "| scene | cells | window | ms per step (mean / median / min) | CPU ms per step | dt us (cap) "
+        "| capped steps | min CFL dt us | steps per beat | wall min per beat | CPU-s per beat | / 15 min |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r, w in timed:
+        b = coupled_beat(r, w)
+        lines.append(
+            f"| {_scene(r)} | {'x'.join(map(str, r['cells']))} | {w['label']} | "
+            f"{1e3 * w['step_wall_s']:.0f} / {1e3 * w['step_wall_median_s']:.0f} / "
+            f"{1e3 * w['step_wall_min_s']:.0f} | {1e3 * w['step_cpu_s']:.0f} | "
+            f"{1e6 * w['dt_mean_s']:.1f} ({1e6 * w['dt_cap_s']:.1f}) | {w['cap_bound_steps']}/{w['steps']} | "
+            f"{1e6 * w['dt_cfl_min_s']:.0f} | {b['steps']:.0f} | {b['wall_min']:.1f} | {b['cpu_s']:.0f} | "
+            f"**{b['target_ratio']:.2f}** |")
+    lines += ["", "Where the time goes: share of the window's wall time (CPU share), calls in the window.",
+              "",
+              "| scene | window | " + " | ".join(COUPLED_PARTS) + " |",
+              "|---|---|" + "---|" * len(COUPLED_PARTS)]
+    for r, w in timed:
+        cells = []
+        for p in COUPLED_PARTS:
+            v = w["parts"].get(p)
+            cells.append("-" if v is None else
+                         f"{100 * v['share']:.0f}% ({100 * v['cpu_share']:.0f}%), {v['calls']}")
+        lines.append(f"| {_scene(r)} | {w['label']} | " + " | ".join(cells) + " |")
+    lines += ["", "The fluid (fluid + Poisson above) against the memory bandwidth measured in this run "
+              "(STREAM triad before and after the windows, the best): bytes = the explicit RK3 step as "
+              "`bench_fluid.step_bytes` counts them (the kernels' minimum traffic with perfect cache "
+              "reuse) + the dense forcing path, 12 padded fields per substep (the force arrays zeroed, "
+              "then added to the velocity); bound = bytes / triad + the Poisson FFTs' time (timed alone).",
+              "",
+              "| scene | window | triad GB/s | MB per step | bytes per cell | bound ms | fluid ms per step "
+              "| fluid / bound |", "|---|---|---|---|---|---|---|---|"]
+    for r, w in timed:
+        bw = coupled_bandwidth(r, w)
+        lines.append(f"| {_scene(r)} | {w['label']} | {r['triad_GBs']:.1f} | {bw['bytes'] / 1e6:.0f} | "
+                     f"{bw['bytes'] / r['n_cells']:.0f} | {1e3 * bw['bound_s']:.1f} | "
+                     f"{1e3 * bw['fluid_s']:.1f} | {bw['ratio']:.2f} |")
+    lines.append("")
+    for r in results:
+        u_bind = r["cfl"] * 1e-3 * r["h_mm"] / r["dt_solid_s"]
+        s = (f"- {_scene(r)}: {r['markers']} direct-forcing markers, {r['tets']} tets, {r['ep_nodes']} EP "
+             f"nodes; forcings {r['registered']}; scene built in {r['build_s']:.0f} s. The step cap "
+             f"`sensors['dt_solid_s']` = {r['dt_solid_s'] * 1e6:.1f} us (the immersed myocardium's "
+             f"explicit-force limit) bound every capped step; the CFL limit ({r['cfl']:g} / max sum "
+             f"|u_i| / h, the \"min CFL dt\" column) binds only above sum |u_i| = {u_bind:.1f} m/s.")
+        ea = r.get("ep_alone")
+        if ea:
+            s += (f" EP alone from {ea['from_ms']:.1f} to {ea['to_ms']:g} ms: {ea['wall_s']:.1f} s "
+                  f"({ea['wall_ms_per_ms']:.1f} ms per simulated ms).")
+        for w in r["windows"]:
+            if w.get("diverged"):
+                s += f" The {w['label']} window diverged after {w['steps']} timed steps: {w['diverged']}"
+            elif "ta_lv_mean_kPa" in w:
+                s += (f" {w['label']}: EP {w['ep_blocks']} blocks, LV tension "
+                      f"{w['ta_lv_mean_kPa']:.1f} kPa mean, {w['ta_lv_max_kPa']:.1f} max at its end.")
+        lines.append(s)
+    return "\n".join(lines)
+
+
+def _git_state() -> str:
+    """HEAD and the files of ``solver/`` changed in the working tree (other sessions edit it)."""
+    import subprocess
+
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
+                              text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "solver"], cwd=ROOT,
+                               capture_output=True, text=True, timeout=10).stdout.split("\n")
+    except (OSError, subprocess.SubprocessError):
+        return "(git not available)"
+    changed = [ln[3:] for ln in dirty if ln.strip()]
+    return f"{head}" + (f" with uncommitted changes to {', '.join(changed)}" if changed else "")
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
@@ -564,11 +988,53 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--ep-ms", type=float, default=2.0, help="simulated EP time per timed sample (ms)")
     ap.add_argument("--tiny", action="store_true", help="one tiny level (10 mm cells): the smoke test")
     ap.add_argument("--no-paper", action="store_true", help="leave out the paper-grid estimate")
+    ap.add_argument("--coupled", action="store_true",
+                    help="time the coupled loop (build_heart_scene + HeartRun) by part, not the components")
+    ap.add_argument("--coupled-mm", type=float, nargs="+", default=list(COUPLED_MM),
+                    help="grid spacings (mm) of the coupled scenes (2.5: 3d-coarse, 2.0: 3d-medium)")
+    ap.add_argument("--coupled-threads", type=int, nargs="+", default=[2],
+                    help="Numba/FFTW threads of the coupled scenes (each count a scene of its own)")
+    ap.add_argument("--coupled-steps", type=int, default=COUPLED_STEPS, help="timed fluid steps per window")
+    ap.add_argument("--coupled-warm", type=int, default=COUPLED_WARM, help="untimed steps before each window")
+    ap.add_argument("--ep-active-ms", type=float, default=EP_ACTIVE_MS,
+                    help="EP advanced alone to this time (ms) for the EP-active window (0: no such window)")
+    ap.add_argument("--checkpoint", type=Path, help="also time a window from this HeartRun checkpoint "
+                    "(same case and spacing; with one --coupled-mm)")
+    ap.add_argument("--severity", default="normal", help="the Case of the coupled scene")
     ap.add_argument("--write-doc", action="store_true", help=f"rewrite the marked section of {DOC.name}")
     ap.add_argument("--json", type=Path, help="also write the measurements as JSON here")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     load0 = os.getloadavg()[0]
+    if args.coupled:
+        if args.coupled_steps < 1 or args.coupled_warm < 1 or min(args.coupled_threads) < 1:
+            raise InputError("--coupled-steps, --coupled-warm and --coupled-threads must be at least 1.",
+                             field="coupled_steps")
+        if args.checkpoint is not None and len(args.coupled_mm) != 1:
+            raise InputError("--checkpoint needs exactly one --coupled-mm.", field="checkpoint")
+        results = [measure_coupled(h, args.coupled_steps, args.coupled_warm, th, args.severity,
+                                   args.ep_active_ms, args.checkpoint)
+                   for h in args.coupled_mm for th in args.coupled_threads]
+        cmd = ("PYTHONPATH=. .venv/bin/python benchmarks/bench_fsei.py --coupled --coupled-mm "
+               + " ".join(f"{h:g}" for h in args.coupled_mm) + " --coupled-threads "
+               + " ".join(map(str, args.coupled_threads))
+               + f" --coupled-steps {args.coupled_steps} --write-doc"
+               + (f" --json {args.json}" if args.json else ""))
+        meta = dict(command=cmd, runtime_s=time.perf_counter() - t0,
+                    machine=f"{platform.machine()} {platform.processor() or ''}".strip(), cpus=os.cpu_count(),
+                    load=(load0, os.getloadavg()[0]), nice=os.nice(0), steps=args.coupled_steps,
+                    warm=args.coupled_warm, ep_active_ms=args.ep_active_ms, git=_git_state())
+        text = coupled_report(results, meta)
+        print()
+        print(text)
+        if args.json:
+            args.json.write_text(json.dumps(dict(meta=meta, coupled=results), indent=1, default=float))
+        if args.write_doc:
+            if min(args.coupled_mm) > 2.5:
+                raise SystemExit("--write-doc needs the 3d-coarse scene (--coupled-mm 2.5)")
+            write_doc(text, C_BEGIN, C_END, "## The coupled loop, timed by part")
+            print(f"\nwrote {DOC.relative_to(ROOT)}")
+        return results
     if args.tiny:
         specs = [TINY]
     else:
@@ -590,7 +1056,6 @@ def main(argv: list[str] | None = None) -> list[dict]:
         write_doc(text)
         print(f"\nwrote {DOC.relative_to(ROOT)}")
     return results
-
 
 if __name__ == "__main__":
     main()
