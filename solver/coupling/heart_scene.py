@@ -11,11 +11,13 @@ Set-up (SI units, the frame and parts of :func:`solver.geometry.left_heart.left_
                Guccione passive and EP-driven active forces are spread into the blood. No inertia of its
                own (density ratio ~1), hence no added-mass instability and no coupling iterations (the
                partitioned scheme of :mod:`solver.coupling.myocardium` needed ~5 per step); the base ring
-               is clamped (the valve plane does not move), and so is the apical cap (``apex_clamp_mm``)
+               is clamped (the valve plane does not move), and so is the apical cap (``apex_clamp_mm``);
+               the endocardium is a sealed surface (forces spread at 2 x 2 points per triangle)
     EP         :class:`~solver.electrophysiology.heart.HeartEP` (Bachmann at 0, His after the AV delay),
                sub-cycled at its own step inside each fluid step; its LV tension per tet drives the solid
     rigid      direct-forcing MLS bodies (:class:`~solver.ib.RigidBody`): the base membrane between the
-               orifices, the aorta (root, arch, descending), the LA wall, the four vein tubes
+               orifices, the aorta (root, arch, descending), the LA wall, the four vein tubes; the base
+               and the aorta, which hold the systolic pressures, meshed at half the cell
     valves     reduced-order leaflets (:mod:`solver.coupling.heart_valves`): two mitral leaflets and the
                three aortic cusps, each with one opening coordinate driven by the 3D loads; the aortic
                cusps carry the paper's frozen calcified band of the Case's blocked fraction, the hinges
@@ -76,6 +78,9 @@ class HeartSceneParameters:
     #: the diastolic mitral jet carried the apex 10 mm and the run diverged at the onset of systole)
     apex_clamp_mm: float = 4.0
     ib_iterations: int = 4
+    #: the endocardium's forces spread at (and its nodes moved with) k x k points per surface triangle
+    #: (ImmersedSolid's sealed surface; 0: at the nodes only, which let the LV leak under pressure)
+    seal_points_per_edge: int = 2
     #: the held shell behind the rigid walls, from/to this many cells off the wall (heart_walls)
     shell_inner_cells: float = 1.0
     shell_outer_cells: float = 3.0
@@ -85,11 +90,22 @@ class HeartSceneParameters:
     threads: int = 0
     #: mesh spacing of the rigid walls (markers at their face centroids); None: ``spacing_mm``
     wall_mesh_mm: float | None = None
+    #: the walls that hold the systolic pressures against the bath (the base between the orifices, the
+    #: aorta) meshed at this fraction of ``spacing_mm`` (markers at face centroids; direct forcing with
+    #: markers a cell apart leaks: at 2.5 mm the base let 57 mL/s of the LV's out in systole, 5 at 0.5)
+    pressure_wall_mesh_ratio: float = 0.5
     geometry: LeftHeartParameters = field(default_factory=LeftHeartParameters)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.spacing_mm, (int, float)) and 1.0 <= self.spacing_mm <= 5.0):
             raise InputError("spacing_mm must be between 1 and 5.", field="spacing_mm")
+        if not (isinstance(self.seal_points_per_edge, int) and 0 <= self.seal_points_per_edge <= 8):
+            raise InputError("seal_points_per_edge must be an integer in [0, 8].",
+                             field="seal_points_per_edge")
+        if not (isinstance(self.pressure_wall_mesh_ratio, (int, float))
+                and 0.25 <= self.pressure_wall_mesh_ratio <= 1.0):
+            raise InputError("pressure_wall_mesh_ratio must be between 0.25 and 1.",
+                             field="pressure_wall_mesh_ratio")
         for name in ("viscosity_m2_per_s", "cfl", "dt_scale", "bulk_modulus_kPa", "venous_pressure_mmHg",
                      "vein_tube_mm"):
             v = getattr(self, name)
@@ -200,7 +216,12 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
     if p.apex_clamp_mm > 0.0:
         clamped |= myo.points[:, 2] < heart.params.lv_apex_z_mm + p.apex_clamp_mm
     solid = TetSolid.from_mesh(myo, MyocardiumMaterial(bulk_modulus_kPa=p.bulk_modulus_kPa), clamped=clamped)
-    immersed = ImmersedSolid(box, solid, RHO_BLOOD)
+    endo = heart.lv_endocardium
+    on_wall = heart.lv_endocardium_myo >= 0
+    wall_faces = endo.faces[on_wall[endo.faces].all(axis=1)]
+    sealed = heart.lv_endocardium_myo[wall_faces] if p.seal_points_per_edge else None
+    immersed = ImmersedSolid(box, solid, RHO_BLOOD, sealed_faces=sealed,
+                             seal_points_per_edge=max(1, p.seal_points_per_edge))
     dt_solid = p.dt_scale * immersed.time_step_estimate()
     stepping = TimeStepping(viscous="explicit", cfl=p.cfl, advection=p.advection, dt_max_s=dt_solid)
     fluid = FluidSolver(box, FluidParameters(kinematic_viscosity_m2_per_s=p.viscosity_m2_per_s,
@@ -209,9 +230,11 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
     # ---- rigid walls and valves (direct forcing), the fluid held behind them -----------------------
     walls_heart = heart if p.wall_mesh_mm is None else left_heart(p.geometry, spacing_mm=p.wall_mesh_mm)
     la = walls_heart.la_endocardium
-    base_mesh = _base_faces(walls_heart)
+    r = p.pressure_wall_mesh_ratio
+    fine = walls_heart if r == 1.0 else left_heart(p.geometry, spacing_mm=r * p.spacing_mm)
+    base_mesh = _base_faces(fine)
     tubes = vein_tubes(walls_heart, p.vein_tube_mm)
-    rigid = [RigidBody(base_mesh), RigidBody(la), RigidBody(walls_heart.aorta)]
+    rigid = [RigidBody(base_mesh), RigidBody(la), RigidBody(fine.aorta)]
     rigid += [RigidBody(t) for t in tubes]
     lumens = {"la": region_mask(box, la.nodes, la.faces),
               "aorta": region_mask(box, heart.aorta.nodes, heart.aorta.faces),

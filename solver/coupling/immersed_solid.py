@@ -22,6 +22,21 @@ here the nodal forces are spread at the nodes, so the mesh should not be coarser
 (a node per cell or more) or the fluid leaks between the nodes (not measured here: the
 tests' 5 mm mesh in 4 mm cells does not leak, see the flux ratio below).
 
+Sealed surface (``sealed_faces``: the endocardium in the heart scene). Nodal forces a cell apart
+are point forces to the blood: each drags a dimple of fluid with it, and the node's interpolated
+velocity is that of its dimple, not of the blood between the nodes. Under the LV's systolic pressure
+the endocardial nodes then run ahead of the blood: measured at 2.5 mm (normal case, a 10 ms window
+from the run's state at 0.30 s, 73 mmHg in the LV), the wall swept the cavity at 366 mL/s while the
+blood crossed the same surface at 161 mL/s (trilinear at 6 x 6 points per face; MLS at those points
+agrees within 4 %). So, as IBFE spreads by quadrature, the forces of the nodes on the sealed
+triangles are spread at k x k points per triangle (:func:`sub_triangle_points`; the lumped L2
+projection ``f_q = sum_i N_i(q) w_q F_i / m_i``, ``m_i = sum_q N_i(q) w_q``, conserving the force),
+and those nodes move with the adjoint average ``U_i = sum_q N_i(q) w_q I[u](X_q) / m_i`` (the pair
+keeps ``sum F.U`` equal on both sides, so the coupling does not make energy). The same window with
+k = 2 (15 764 points): the wall sweeps at 249 mL/s against 163 (k = 4: 252 against 163; sealing the
+epicardium and base too: no further change); the blood's own flow (LV pressure, valve flux) is the
+same to 0.1 %; the step's cost the same within the machine's noise.
+
 Stability. The force is explicit in X, so the step is limited by the solid's stiffness acting on the
 mass of the fluid it is spread onto. The solid's element bounds (:mod:`solver.structure.solid_kernels`)
 give ``K_e <= lam_e M_e`` with ``lam_e m_e = V0_e A_e gamma_e``, so ``K <= D`` with the diagonal node
@@ -68,6 +83,7 @@ import math
 from collections.abc import Callable
 
 import numpy as np
+from numba import njit
 
 from solver.coupling.fsi import ImmersedMembranes, PeskinHooks
 from solver.errors import InputError, SolverDiverged
@@ -81,6 +97,38 @@ from solver.structure.solid import TetSolid
 
 TensionLike = np.ndarray | Callable[[float], "np.ndarray | None"] | None
 ExtraForces = Callable[[np.ndarray, np.ndarray], None]
+
+
+@njit(cache=True)
+def _combine(src, idx, c, out):  # pragma: no cover - numba
+    """``out[q] = sum_j c[q, j] src[idx[q, j]]`` (points from their triangle's three nodes)."""
+    for q in range(idx.shape[0]):
+        for d in range(3):
+            out[q, d] = (c[q, 0] * src[idx[q, 0], d] + c[q, 1] * src[idx[q, 1], d]
+                         + c[q, 2] * src[idx[q, 2], d])
+
+
+@njit(cache=True)
+def _scatter(src, idx, c, out):  # pragma: no cover - numba
+    """``out[idx[q, j]] += c[q, j] src[q]`` (the transpose of :func:`_combine`)."""
+    for q in range(idx.shape[0]):
+        for j in range(3):
+            i = idx[q, j]
+            for d in range(3):
+                out[i, d] += c[q, j] * src[q, d]
+
+
+def sub_triangle_points(k: int) -> np.ndarray:
+    """Barycentric coordinates (k^2, 3) of the centroids of the k^2 sub-triangles of a triangle split
+    k times along each edge: equal weights 1/k^2 integrate linear functions exactly."""
+    pts = []
+    for i in range(k):
+        for j in range(k - i):
+            pts.append(((i + 1.0 / 3.0) / k, (j + 1.0 / 3.0) / k))
+            if i + j < k - 1:
+                pts.append(((i + 2.0 / 3.0) / k, (j + 2.0 / 3.0) / k))
+    b = np.asarray(pts, dtype=float)
+    return np.column_stack([b, 1.0 - b.sum(axis=1)])
 
 
 class ImmersedSolid(PeskinHooks):
@@ -98,7 +146,8 @@ class ImmersedSolid(PeskinHooks):
 
     _what = "solid"
 
-    def __init__(self, box: Box, solid: TetSolid, density_kg_per_m3: float, tension: TensionLike = None):
+    def __init__(self, box: Box, solid: TetSolid, density_kg_per_m3: float, tension: TensionLike = None,
+                 sealed_faces: np.ndarray | None = None, seal_points_per_edge: int = 2):
         if not (math.isfinite(density_kg_per_m3) and density_kg_per_m3 > 0.0):
             raise InputError("density_kg_per_m3 must be positive.", field="density_kg_per_m3")
         self.box = box
@@ -134,6 +183,72 @@ class ImmersedSolid(PeskinHooks):
             self._tension_fn = tension
         elif tension is not None:
             self.set_tension(tension)
+        self._seal(sealed_faces, seal_points_per_edge)
+
+    # ---- sealed surface -----------------------------------------------------------------------
+    def _seal(self, faces: np.ndarray | None, k: int) -> None:
+        """Quadrature points on the triangles ``faces`` (solid node indices) of a wetted surface that
+        carries a pressure jump (the endocardium): the surface nodes' forces are spread there, and
+        those nodes move with the lumped L2 projection of the velocity interpolated there (module
+        docstring, "Sealed surface")."""
+        self._sealed = np.zeros(0, dtype=np.int64)
+        self._qidx = np.zeros((0, 3), dtype=np.int64)
+        if faces is None or len(faces) == 0:
+            return
+        f = np.asarray(faces, dtype=np.int64)
+        if f.ndim != 2 or f.shape[1] != 3 or f.min() < 0 or f.max() >= self.solid.n_nodes:
+            raise InputError("sealed_faces must be (F, 3) node indices of the solid.", field="sealed_faces")
+        if not (isinstance(k, int) and 1 <= k <= 8):
+            raise InputError("seal_points_per_edge must be an integer in [1, 8].",
+                             field="seal_points_per_edge")
+        bary = sub_triangle_points(k)
+        x0 = self.solid.nodes0_m
+        area = 0.5 * np.linalg.norm(np.cross(x0[f[:, 1]] - x0[f[:, 0]], x0[f[:, 2]] - x0[f[:, 0]]), axis=1)
+        nq = len(bary)
+        idx = np.repeat(f, nq, axis=0)
+        b = np.tile(bary, (len(f), 1))
+        w = np.repeat(area / nq, nq)
+        mass = np.zeros(self.solid.n_nodes)
+        np.add.at(mass, idx.reshape(-1), (b * w[:, None]).reshape(-1))
+        self._qidx = idx
+        self._qbary = b
+        self._qc = b * w[:, None] / mass[idx]  # each node's columns sum to 1: the force is conserved
+        self._sealed = np.unique(f)
+        m = len(idx)
+        self._qst = {c: np.zeros((m, 9), dtype=np.int32) for c in "uvw"}
+        self._qphi = {c: np.zeros((m, 27)) for c in "uvw"}
+        self._qrows = np.array([0, m], dtype=np.int64)
+        self._qX = np.zeros((m, 3))
+        self._qF = np.zeros((m, 3))
+        self._qU = np.zeros((m, 3))
+        self._qval = np.zeros(m)
+        self._qcoef = np.full(m, 1.0 / (self.density * self.box.cell_volume))
+
+    @property
+    def n_seal_points(self) -> int:
+        """Quadrature points on the sealed surface (0: none)."""
+        return int(len(self._qidx))
+
+    def _seal_stencils(self, X: np.ndarray) -> None:
+        _combine(X, self._qidx, self._qbary, self._qX)
+        st, ph = self._qst, self._qphi
+        IK.mls_stencil9_uvw(self._qX, self._origin, self._h, self._cells, self._per, st["u"], ph["u"],
+                            st["v"], ph["v"], st["w"], ph["w"])
+
+    def _seal_velocity(self, fields: list[list[np.ndarray]], weights: tuple[float, ...],
+                       out: np.ndarray) -> None:
+        """``out`` at the sealed nodes := the lumped projection of sum_k weights[k] I[fields[k]] at the
+        points (stencils as left by :meth:`_seal_stencils`)."""
+        qU = self._qU
+        qU.fill(0.0)
+        for flds, wt in zip(fields, weights, strict=True):
+            for c, name in enumerate("uvw"):
+                IK.interpolate9(flds[c], self._qst[name], self._qphi[name], self._qval)
+                if wt != 1.0:
+                    self._qval *= wt
+                qU[:, c] += self._qval
+        out[self._sealed] = 0.0
+        _scatter(qU, self._qidx, self._qc, out)
 
     # ---- tension ------------------------------------------------------------------------------
     def set_tension(self, Ta_kPa_per_tet: np.ndarray | float | None) -> None:
@@ -190,6 +305,9 @@ class ImmersedSolid(PeskinHooks):
             self._U.fill(0.0)
             self._stencils(sol.x)
             self._interpolate(self._u_old, self._U, 1.0)
+            if self._qidx.shape[0]:
+                self._seal_stencils(sol.x)
+                self._seal_velocity([self._u_old], (1.0,), self._U)
             self._U[self._fixed] = 0.0
             self._U *= 0.5 * dt
             self._xs += self._U
@@ -197,6 +315,8 @@ class ImmersedSolid(PeskinHooks):
         if self._tension_fn is not None:
             self._store_tension(self._tension_fn(time_s + 0.5 * dt))
         self._stencils(self._xs)
+        if self._qidx.shape[0]:
+            self._seal_stencils(self._xs)
         ta = self._ta_Pa if self._active else self._no_ta
         self.elastic_energy_J = sol._eval(self._xs, self._F, 1, ta, 0)  # passive + active, one pass
         jmin = float(sol._stats[0])
@@ -206,6 +326,9 @@ class ImmersedSolid(PeskinHooks):
                                  f"{self.elastic_energy_J:.3g} J ({cause}).", step=step, time_s=time_s,
                                  cause=cause)
         self._F[self._fixed] = 0.0
+        if self._qidx.shape[0]:
+            _combine(self._F, self._qidx, self._qc, self._qF)
+            self._F[self._sealed] = 0.0
 
     def __call__(self, stage: Substep) -> None:
         # the force is held over the RK3 substeps: spread once a step into the cached grids, added in
@@ -218,6 +341,10 @@ class ImmersedSolid(PeskinHooks):
                 np.copyto(self._val, self._F[:, c])
                 IK.spread9(self._val, self._coef, self._st[name], self._phi[name], g, self._no_total, -1,
                            self._rows, 1, 1)
+                if self._qidx.shape[0]:
+                    np.copyto(self._qval, self._qF[:, c])
+                    IK.spread9(self._qval, self._qcoef, self._qst[name], self._qphi[name], g,
+                               self._no_total, -1, self._qrows, 1, 1)
         for g, f in zip(self._grid, (stage.fx, stage.fy, stage.fz), strict=True):
             f += g
 
@@ -227,6 +354,8 @@ class ImmersedSolid(PeskinHooks):
         U.fill(0.0)
         self._interpolate(self._u_old, U, 0.5)
         self._interpolate(new, U, 0.5)
+        if self._qidx.shape[0]:
+            self._seal_velocity([self._u_old, new], (0.5, 0.5), U)
         U[self._fixed] = 0.0
         x = self._xn
         np.multiply(U, dt_s, out=x)
@@ -242,6 +371,20 @@ class ImmersedSolid(PeskinHooks):
         self._ready_step = step + 1
 
     # ---- diagnostics --------------------------------------------------------------------------
+    def node_velocity(self, fields: list[np.ndarray]) -> np.ndarray:
+        """The velocity (N, 3) the nodes take from the padded ``fields`` (u, v, w) at their current
+        positions: MLS-interpolated at each node, the lumped projection of the values at the points
+        on the sealed surface, zero at clamped nodes (leaves the stencils at ``solid.x``; call it
+        between steps, not inside one)."""
+        out = np.zeros((self.solid.n_nodes, 3))
+        self._stencils(self.solid.x)
+        self._interpolate(fields, out, 1.0)
+        if self._qidx.shape[0]:
+            self._seal_stencils(self.solid.x)
+            self._seal_velocity([fields], (1.0,), out)
+        out[self._fixed] = 0.0
+        return out
+
     def stiffness_bound(self) -> float:
         """``lam`` (1/s^2): a bound of the largest eigenvalue of the IB's explicit force operator
         ``(rho h^3)^-1 S K I`` at the current positions and tension (module docstring): the node
@@ -286,7 +429,7 @@ class ImmersedSolid(PeskinHooks):
 
     def force_on_fluid(self) -> np.ndarray:
         """Total force (N) the solid put on the fluid in the last step (its free nodes' forces at X*)."""
-        return self._F.sum(axis=0)
+        return self._F.sum(axis=0) + self._qF.sum(axis=0) if self._qidx.shape[0] else self._F.sum(axis=0)
 
 
 class ActiveMembranes(ImmersedMembranes):

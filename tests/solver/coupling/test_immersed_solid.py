@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from solver.coupling.immersed_solid import ActiveMembranes, ImmersedSolid
+from solver.coupling.immersed_solid import ActiveMembranes, ImmersedSolid, sub_triangle_points
 from solver.coupling.myocardium import disk_flux
 from solver.errors import InputError, SolverDiverged
 from solver.fluid import FluidParameters, FluidSolver, TimeStepping
@@ -38,14 +38,14 @@ def cavity_faces(heart) -> np.ndarray:
     return bf[endo[bf].all(axis=1)][:, [0, 2, 1]]
 
 
-def scene(heart, tension=None, n=24, bulk_kPa=1000.0):
+def scene(heart, tension=None, n=24, bulk_kPa=1000.0, sealed=False):
     m, p = heart.myocardium, heart.params
     base = np.abs(m.points[:, 2] - p.base_z_mm) < 1e-6
     solid = TetSolid.from_mesh(m, MyocardiumMaterial(bulk_modulus_kPa=bulk_kPa), clamped=base)
     box = Box((n, n, n), (L, L, L), origin=ORIGIN)
     fluid = FluidSolver(box, FluidParameters(kinematic_viscosity_m2_per_s=NU, density_kg_per_m3=RHO),
                         TimeStepping(viscous="explicit"), planner_effort="FFTW_ESTIMATE", threads=1)
-    ib = ImmersedSolid(box, solid, RHO, tension)
+    ib = ImmersedSolid(box, solid, RHO, tension, sealed_faces=cavity_faces(heart) if sealed else None)
     ib.attach(fluid)
     return fluid, solid, ib
 
@@ -62,8 +62,9 @@ def test_at_rest_nothing_moves(heart):
     assert abs(solid.time_s - 10 * dt) < 1e-15
 
 
-def test_contraction_ejects_through_the_base(heart):
-    fluid, solid, ib = scene(heart, tension=lambda t: 20.0 * min(t / 0.04, 1.0))
+@pytest.mark.parametrize("sealed", [False, True])
+def test_contraction_ejects_through_the_base(heart, sealed):
+    fluid, solid, ib = scene(heart, tension=lambda t: 20.0 * min(t / 0.04, 1.0), sealed=sealed)
     p = heart.params
     faces = cavity_faces(heart)
     dt = ib.time_step_estimate()
@@ -114,9 +115,11 @@ def test_time_step_estimate_is_stable_and_four_times_it_diverges(heart, factor, 
             fluid.advance(steps=40, dt=dt)
 
 
-def test_spread_force_is_the_sum_of_the_nodal_forces(heart):
+@pytest.mark.parametrize("sealed", [False, True])
+def test_spread_force_is_the_sum_of_the_nodal_forces(heart, sealed):
     ta = np.random.default_rng(1).uniform(0.0, 30.0, heart.myocardium.cells.shape[0])
-    fluid, solid, ib = scene(heart, tension=ta)
+    fluid, solid, ib = scene(heart, tension=ta, sealed=sealed)
+    assert (ib.n_seal_points > 0) == sealed
     seen = []
     cv = RHO * fluid.box.cell_volume
 
@@ -135,6 +138,41 @@ def test_spread_force_is_the_sum_of_the_nodal_forces(heart):
     assert np.allclose(F[~solid.clamped].sum(axis=0), total, rtol=1e-12, atol=1e-14)
 
 
+@pytest.mark.parametrize("k", [1, 2, 3, 5])
+def test_sub_triangle_points_integrate_linear_functions(k):
+    b = sub_triangle_points(k)
+    assert b.shape == (k * k, 3) and np.all(b > 0.0) and np.allclose(b.sum(axis=1), 1.0)
+    assert np.allclose(b.mean(axis=0), 1.0 / 3.0)  # the exact integral of each barycentric coordinate
+    # the points are the sub-triangles' centroids: no two closer than a third of a sub-edge's height
+    d = np.linalg.norm(b[:, None, :2] - b[None, :, :2], axis=-1) + np.eye(k * k)
+    assert d.min() > 0.3 / k
+
+
+def test_sealed_nodes_move_with_the_projected_velocity(heart):
+    """A uniform flow moves every node with it (MLS reproduces constants, the lumped projection keeps
+    them); a shear flow moves the sealed nodes with their surface average, the others as before."""
+    fluid, solid, ib = scene(heart, sealed=True)
+    _, plain_solid, plain = scene(heart, sealed=False)
+    free = ~solid.clamped
+    shape = fluid.box.padded_shape
+    uniform = [np.full(shape, 0.01 * (c + 1)) for c in range(3)]
+    v = ib.node_velocity(uniform)
+    assert np.allclose(v[free], [0.01, 0.02, 0.03], rtol=0.0, atol=1e-12)
+    assert float(np.abs(v[solid.clamped]).max()) == 0.0
+    z = fluid.box.padded_coordinates("u", 2)
+    wave = [np.broadcast_to(np.sin(z / 0.005)[None, None, :], shape).copy(), np.zeros(shape), np.zeros(shape)]
+    vs, vp = ib.node_velocity(wave), plain.node_velocity(wave)
+    sealed_nodes = np.unique(cavity_faces(heart))
+    sealed_nodes = sealed_nodes[free[sealed_nodes]]
+    others = np.setdiff1d(np.flatnonzero(free), sealed_nodes)
+    assert np.array_equal(vs[others], vp[others])
+    # a 1 m/s wave of 31 mm wavelength: the averages over the faces around the sealed nodes (~10 mm
+    # across) differ from the values at the nodes and have less variance
+    a, b = vs[sealed_nodes, 0], vp[sealed_nodes, 0]
+    assert float(np.abs(a - b).max()) > 0.02
+    assert float(np.sqrt(np.mean(a * a))) < float(np.sqrt(np.mean(b * b)))
+
+
 def test_inputs_and_inversion(heart):
     fluid, solid, ib = scene(heart)
     with pytest.raises(InputError):
@@ -143,6 +181,10 @@ def test_inputs_and_inversion(heart):
         ib.set_tension(np.full(solid.n_tets, np.nan))
     with pytest.raises(InputError):
         ImmersedSolid(fluid.box, solid, -1.0)
+    with pytest.raises(InputError):
+        ImmersedSolid(fluid.box, solid, RHO, sealed_faces=np.array([[0, 1, solid.n_nodes]]))
+    with pytest.raises(InputError):
+        ImmersedSolid(fluid.box, solid, RHO, sealed_faces=cavity_faces(heart), seal_points_per_edge=0)
     ib.set_tension(10.0)
     assert np.allclose(ib.tension_kPa, 10.0)
     x = solid.x.copy()
