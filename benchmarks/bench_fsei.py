@@ -888,9 +888,15 @@ def coupled_report(results: list[dict], meta: dict) -> str:
     lines = [
         f"Regenerate with `{meta['command']}` ({meta['runtime_s']:.0f} s this time). Machine: "
         f"{meta['machine']}, {meta['cpus']} CPUs, run under `nice -n {meta['nice']}`, load average "
-        f"{meta['load'][0]:.2f} at the start and {meta['load'][1]:.2f} at the end (another run held about "
-        "one core: a shared machine, so a 2-thread step waits for its slower thread); code at "
-        f"{meta['git']}. All numbers come from this one run.",
+        f"{meta['load'][0]:.2f} at the start and {meta['load'][1]:.2f} at the end"
+        + (" (other processes shared the cores: a 2-thread step waits for its slower thread, and the wall "
+           "time exceeds the CPU time where the process waited)" if max(meta["load"]) > 0.5 else "")
+        + f"; code at {meta['git']}. All numbers come from this one run.",
+        "",
+        "**Per beat**: " + "; ".join(
+            f"{_scene(r)}: {max(coupled_beat(r, w)['wall_min'] for w in ws):.1f} min per beat, "
+            f"**{max(coupled_beat(r, w)['target_ratio'] for w in ws):.2f} x the 15-minute target**"
+            for r in results if (ws := [w for w in r["windows"] if w["steps"]])) + " (the slower window).",
         "",
         "**The coupled loop itself**: `build_heart_scene` + `HeartRun` (the myocardium as an immersed "
         "solid, 0D plugs, wall shell, direct-forcing IB of the rigid walls and the reduced-order "

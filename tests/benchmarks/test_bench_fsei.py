@@ -84,7 +84,8 @@ def test_coupled_loop_is_timed_by_part(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert data["coupled"][0]["windows"][1]["parts"]["EP"]["calls"] == steps
     assert data["meta"]["steps"] == steps and len(data["meta"]["load"]) == 2 and "git" in data["meta"]
-    for part in ("| 3 mm, 1 thr. | 40x40x53 | rest |", "| 3 mm, 1 thr. | EP active |", "fluid / bound"):
+    for part in ("| 3 mm, 1 thr. | 40x40x53 | rest |", "| 3 mm, 1 thr. | EP active |", "fluid / bound",
+                 "x the 15-minute target"):
         assert part in text, part
 
 
