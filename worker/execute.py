@@ -241,14 +241,52 @@ def _write_results(settings: Settings, content_hash: str, result: Any, title: st
     )
 
 
+def _has_heart_fields(h5: Any) -> bool:
+    """True for a coupled left-heart result (``/fields/heart/potential``, solver.output.heart_fields)."""
+    import h5py
+
+    with h5py.File(h5, "r") as f:
+        return "fields/heart/potential" in f
+
+
 def _render_leaflet_wss(h5: Any, png: Any) -> None:
-    from worker.render import render_leaflet_wss
+    """The valve level's cusps (seen from the aorta) or, for a left-heart result, its five leaflets."""
+    from worker.render import render_heart_leaflet_wss, render_leaflet_wss
 
-    render_leaflet_wss(h5, png)
+    (render_heart_leaflet_wss if _has_heart_fields(h5) else render_leaflet_wss)(h5, png)
 
 
-#: Images rendered from a solved result's HDF5 file (artifact -> renderer(h5, png)).
-RENDERERS = {"leaflet_wss": _render_leaflet_wss}
+def _render_aorta_wss(h5: Any, png: Any) -> None:
+    from worker.render import render_aorta_wss
+
+    render_aorta_wss(h5, png)
+
+
+def _render_plane_velocity(h5: Any, png: Any) -> None:
+    from worker.render import render_plane_velocity
+
+    render_plane_velocity(h5, png)
+
+
+def _render_plane_pressure(h5: Any, png: Any) -> None:
+    from worker.render import render_plane_pressure
+
+    render_plane_pressure(h5, png)
+
+
+def _render_potential(h5: Any, png: Any) -> None:
+    from worker.render import render_potential
+
+    render_potential(h5, png)
+
+
+#: Images rendered from a solved result's HDF5 file (artifact -> renderer(h5, png)); a level renders those
+#: of its artifacts (``results_store.artifacts_for``): the 3D valve levels ``leaflet_wss``, the left-heart
+#: levels (3d-coarse, 3d-medium) also the aorta's WSS, the symmetry plane's velocity and pressure and the
+#: potential snapshots (``worker.render``).
+RENDERERS = {"leaflet_wss": _render_leaflet_wss, "aorta_wss": _render_aorta_wss,
+             "plane_velocity": _render_plane_velocity, "plane_pressure": _render_plane_pressure,
+             "potential": _render_potential}
 
 
 def render_images(

@@ -2,7 +2,9 @@
 
 Files are found by the simulation's content hash only (``worker.results_store``); no request
 value reaches a filesystem path: each route names its artifact (a key of ``results_store.ARTIFACTS``).
-3D images (the leaflet WSS map) exist only for levels that have them (``results_store.artifacts_for``).
+3D images (the leaflet WSS map; the left heart's aortic WSS, symmetry-plane velocity and pressure and
+potential snapshots, :data:`HEART_IMAGES`) exist only for levels that have them
+(``results_store.artifacts_for``).
 """
 
 from __future__ import annotations
@@ -142,21 +144,53 @@ def get_pv_loop(sim_id: SimId, owner: OwnerDep, session: SessionDep, settings: S
     return _file(settings, _succeeded(session, owner, sim_id), "pv_loop", "image/png", "pv-loop.png")
 
 
-@router.get(
-    "/{sim_id}/leaflet_wss.png",
-    response_class=FileResponse,
-    responses={**_PNG, 404: {"description": "No such simulation for this key, or its level has no WSS map."}},
-)
+_IMAGE_RESPONSES: dict[int | str, dict[str, Any]] = {
+    **_PNG, 404: {"description": "No such simulation for this key, or its level has no such image."}
+}
+
+
+def _level_image(settings, sim: Simulation, artifact: str, filename: str, what: str) -> FileResponse:
+    """A 3D image of ``sim``: 404 when its level has none (``results_store.artifacts_for``)."""
+    if artifact not in results_store.artifacts_for(sim.fidelity):
+        raise ProblemError(404, "Not found", f"Simulation {sim.id} ran {sim.fidelity}, which has no {what}.")
+    return _file(settings, sim, artifact, "image/png", filename)
+
+
+@router.get("/{sim_id}/leaflet_wss.png", response_class=FileResponse, responses=_IMAGE_RESPONSES)
 def get_leaflet_wss(
     sim_id: SimId, owner: OwnerDep, session: SessionDep, settings: SettingsDep
 ) -> FileResponse:
-    """Leaflet wall shear stress map at peak systole (3D valve levels only; 404 for other levels)."""
+    """Leaflet wall shear stress map at peak systole (3D valve levels: the three cusps; left-heart levels:
+    the five leaflets; 404 for other levels)."""
     sim = _succeeded(session, owner, sim_id)
-    if "leaflet_wss" not in results_store.artifacts_for(sim.fidelity):
-        raise ProblemError(
-            404, "Not found", f"Simulation {sim.id} ran {sim.fidelity}, which has no leaflet WSS map."
-        )
-    return _file(settings, sim, "leaflet_wss", "image/png", "leaflet_wss.png")
+    return _level_image(settings, sim, "leaflet_wss", "leaflet_wss.png", "leaflet WSS map")
+
+
+#: The left-heart levels' pictures (worker.render, rendered from the result's /fields/heart):
+#: artifact (``results_store.ARTIFACTS``) -> (route file name, what it shows).
+HEART_IMAGES = {
+    "aorta_wss": ("aorta_wss.png", "aortic wall shear stress map at peak systole"),
+    "plane_velocity": ("plane_velocity.png",
+                       "speed and velocity vectors on the symmetry plane at peak systole"),
+    "plane_pressure": ("plane_pressure.png", "pressure map on the symmetry plane at peak systole"),
+    "potential": ("potential.png", "transmembrane potential snapshots after the His stimulus"),
+}
+
+
+def _heart_image_route(artifact: str, filename: str, what: str) -> None:
+    def get_image(sim_id: SimId, owner: OwnerDep, session: SessionDep, settings: SettingsDep) -> FileResponse:
+        return _level_image(settings, _succeeded(session, owner, sim_id), artifact, filename, what)
+
+    get_image.__name__ = f"get_{artifact}"
+    router.add_api_route(
+        f"/{{sim_id}}/{filename}", get_image, methods=["GET"], response_class=FileResponse,
+        responses=_IMAGE_RESPONSES, name=f"get_{artifact}", summary=f"{what[0].upper()}{what[1:]}",
+        description=f"The {what} (left-heart levels 3d-coarse and 3d-medium only; 404 for other levels).",
+    )
+
+
+for _artifact, (_filename, _what) in HEART_IMAGES.items():
+    _heart_image_route(_artifact, _filename, _what)
 
 
 @router.get(

@@ -71,8 +71,9 @@ def test_written_fields_read_back_without_nan(snap, h5):
 def test_non_finite_plane_is_refused(snap, tmp_path):
     bad = {**snap, "plane": {**snap["plane"], "velocity_m_per_s": snap["plane"]["velocity_m_per_s"].copy()}}
     bad["plane"]["velocity_m_per_s"][0, 0, 0] = np.nan
-    with h5py.File(tmp_path / "bad.h5", "w") as f, pytest.raises(ValueError, match="non-finite plane velocity"):
-        heart_fields_writer(bad)(f.create_group("fields"))
+    with h5py.File(tmp_path / "bad.h5", "w") as f:
+        with pytest.raises(ValueError, match="non-finite plane velocity"):
+            heart_fields_writer(bad)(f.create_group("fields"))
 
 
 def test_vtk_export_reads_back_in_pyvista(h5, tmp_path):
