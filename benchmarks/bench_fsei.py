@@ -676,7 +676,8 @@ class CoupledTimer:
         self._forcings = list(fl._forcings)
         self._after = list(fl._forcings_after)
         self._posts = list(fl._post_steps)
-        self.registered: dict[str, int] = {}
+        self.registered: dict[str, int] = {}  # forcings per part
+        self.hooks: dict[str, int] = {}  # post-step hooks per part
         fl._forcings[:] = [self._forcing(f) for f in self._forcings]
         fl._forcings_after[:] = [self._forcing(f) for f in self._after]
         fl._post_steps[:] = [self._post(h) for h in self._posts]
@@ -690,6 +691,7 @@ class CoupledTimer:
 
     def _post(self, hook: Callable) -> Callable:
         part = _part_of(hook)
+        self.hooks[part] = self.hooks.get(part, 0) + 1
         if part != "EP":
             return self.clock.timed(part, hook)
 
@@ -780,8 +782,30 @@ def _window(run, timer: CoupledTimer, steps: int, label: str, log=print) -> dict
     return out
 
 
+def parse_variant(text: str) -> dict:
+    """``"key=value,key=value"`` -> overrides of ``HeartSceneParameters`` (values as Python literals)."""
+    import ast
+    from dataclasses import fields
+
+    from solver.coupling.heart_scene import HeartSceneParameters
+
+    names = {f.name for f in fields(HeartSceneParameters)} - {"spacing_mm", "threads", "geometry"}
+    out: dict = {}
+    for item in filter(None, (t.strip() for t in text.split(","))):
+        key, sep, val = item.partition("=")
+        if not sep or key.strip() not in names:
+            raise InputError("A variant is key=value pairs of HeartSceneParameters "
+                             f"({', '.join(sorted(names))}); got {item!r}.", field="variants")
+        try:
+            out[key.strip()] = ast.literal_eval(val.strip())
+        except (ValueError, SyntaxError) as err:
+            raise InputError(f"Variant value {val!r} is not a number or literal.", field="variants") from err
+    return out
+
+
 def measure_coupled(h_mm: float, steps: int, warm: int, threads: int, severity: str = "normal",
-                    ep_active_ms: float = EP_ACTIVE_MS, checkpoint: Path | None = None, log=print) -> dict:
+                    ep_active_ms: float = EP_ACTIVE_MS, checkpoint: Path | None = None,
+                    variant: dict | None = None, log=print) -> dict:
     """The coupled scene of ``build_heart_scene`` at ``h_mm`` with ``HeartRun``'s hooks, timed by part
     over ``steps`` fluid steps in two windows (a third from ``checkpoint`` if given):
 
@@ -801,14 +825,16 @@ def measure_coupled(h_mm: float, steps: int, warm: int, threads: int, severity: 
 
     numba.set_num_threads(threads)
     t0 = time.perf_counter()
-    scene = build_heart_scene(Case(severity=severity), HeartSceneParameters(spacing_mm=h_mm, threads=threads))
+    variant = dict(variant or {})
+    params = HeartSceneParameters(spacing_mm=h_mm, threads=threads, **variant)
+    scene = build_heart_scene(Case(severity=severity), params)
     run = HeartRun(scene)
     build = time.perf_counter() - t0
     fl = scene.fluid
     cells = scene.box.cells
     period = float(scene.sensors["period_s"])
     dt_cap = float(scene.sensors["dt_solid_s"])
-    res: dict = dict(level=f"coupled {h_mm:g} mm", h_mm=h_mm, severity=severity, cells=cells,
+    res: dict = dict(level=f"coupled {h_mm:g} mm", h_mm=h_mm, severity=severity, cells=cells, variant=variant,
                      n_cells=int(np.prod(cells)), threads=threads, build_s=build, period_s=period,
                      dt_solid_s=dt_cap, markers=int(scene.ib.markers.n), tets=int(scene.solid.n_tets),
                      myo_nodes=int(scene.solid.n_nodes),
@@ -819,7 +845,7 @@ def measure_coupled(h_mm: float, steps: int, warm: int, threads: int, severity: 
     bandwidth = [triad_bandwidth(threads, repeats=4)]
     clock = PartClock()
     timer = CoupledTimer(run, clock)
-    res["registered"] = timer.registered
+    res["registered"], res["hooks"] = timer.registered, timer.hooks
     windows = []
 
     def warm_then_time(label: str) -> None:
@@ -878,7 +904,8 @@ def coupled_bandwidth(r: dict, w: dict) -> dict:
 
 
 def _scene(r: dict) -> str:
-    return f"{r['h_mm']:g} mm, {r['threads']} thr."
+    var = ", ".join(f"{k} {v}" for k, v in r.get("variant", {}).items())
+    return f"{r['h_mm']:g} mm, {r['threads']} thr." + (f" ({var})" if var else "")
 
 
 def coupled_report(results: list[dict], meta: dict) -> str:
@@ -953,7 +980,8 @@ def coupled_report(results: list[dict], meta: dict) -> str:
     for r in results:
         u_bind = r["cfl"] * 1e-3 * r["h_mm"] / r["dt_solid_s"]
         s = (f"- {_scene(r)}: {r['markers']} direct-forcing markers, {r['tets']} tets, {r['ep_nodes']} EP "
-             f"nodes; forcings {r['registered']}; scene built in {r['build_s']:.0f} s. The step cap "
+             f"nodes; forcings {r['registered']}, post-step hooks {r['hooks']}; scene built in "
+             f"{r['build_s']:.0f} s. The step cap "
              f"`sensors['dt_solid_s']` = {r['dt_solid_s'] * 1e6:.1f} us (the immersed myocardium's "
              f"explicit-force limit) bound every capped step; the CFL limit ({r['cfl']:g} / max sum "
              f"|u_i| / h, the \"min CFL dt\" column) binds only above sum |u_i| = {u_bind:.1f} m/s.")
@@ -1007,6 +1035,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--checkpoint", type=Path, help="also time a window from this HeartRun checkpoint "
                     "(same case and spacing; with one --coupled-mm)")
     ap.add_argument("--severity", default="normal", help="the Case of the coupled scene")
+    ap.add_argument("--variants", nargs="+", default=[],
+                    help="besides the default scene, scenes with these HeartSceneParameters overrides, "
+                    "each 'key=value,key=value' (e.g. 'seal_points_per_edge=0,pressure_wall_mesh_ratio=1')")
     ap.add_argument("--write-doc", action="store_true", help=f"rewrite the marked section of {DOC.name}")
     ap.add_argument("--json", type=Path, help="also write the measurements as JSON here")
     args = ap.parse_args(argv)
@@ -1018,13 +1049,16 @@ def main(argv: list[str] | None = None) -> list[dict]:
                              field="coupled_steps")
         if args.checkpoint is not None and len(args.coupled_mm) != 1:
             raise InputError("--checkpoint needs exactly one --coupled-mm.", field="checkpoint")
+        variants = [{}, *(parse_variant(v) for v in args.variants)]
         results = [measure_coupled(h, args.coupled_steps, args.coupled_warm, th, args.severity,
-                                   args.ep_active_ms, args.checkpoint)
-                   for h in args.coupled_mm for th in args.coupled_threads]
+                                   args.ep_active_ms, args.checkpoint, var)
+                   for h in args.coupled_mm for th in args.coupled_threads for var in variants]
         cmd = ("PYTHONPATH=. .venv/bin/python benchmarks/bench_fsei.py --coupled --coupled-mm "
                + " ".join(f"{h:g}" for h in args.coupled_mm) + " --coupled-threads "
                + " ".join(map(str, args.coupled_threads))
-               + f" --coupled-steps {args.coupled_steps} --write-doc"
+               + f" --coupled-steps {args.coupled_steps}"
+               + "".join(f" --variants {v!r}" if k == 0 else f" {v!r}" for k, v in enumerate(args.variants))
+               + " --write-doc"
                + (f" --json {args.json}" if args.json else ""))
         meta = dict(command=cmd, runtime_s=time.perf_counter() - t0,
                     machine=f"{platform.machine()} {platform.processor() or ''}".strip(), cpus=os.cpu_count(),

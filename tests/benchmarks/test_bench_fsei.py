@@ -9,8 +9,10 @@ import math
 import re
 
 import numpy as np
+import pytest
 
 from benchmarks import bench_fsei
+from solver.errors import InputError
 
 
 def test_tiny_level_reports_every_component(tmp_path, capsys):
@@ -51,15 +53,18 @@ def test_coupled_loop_is_timed_by_part(tmp_path, capsys):
                             str(steps), "--coupled-warm", "1", "--json", str(out)])
     text = capsys.readouterr().out
     assert [w["label"] for w in r["windows"]] == ["rest", "EP active"]
-    # forcings: the myocardium (Peskin), 5 plugs (4 veins + aorta), the wall shell, the direct-forcing IB
-    assert r["registered"] == {"myocardium": 1, "0D ends": 5, "wall shell": 1, "IB": 1}
+    # forcings: the myocardium (Peskin), 5 plugs (4 veins + aorta), the wall shell(s), the direct-forcing IB;
+    # hooks: the myocardium's node update, the plugs' and the 0D ends', the run's valves, EP and sampler
+    reg, hooks = r["registered"], r["hooks"]
+    assert reg["myocardium"] == 1 and reg["0D ends"] == 5 and reg["wall shell"] >= 1 and reg["IB"] == 1, reg
+    assert hooks == {"myocardium": 1, "0D ends": 10, "valves": 1, "EP": 1, "sampler": 1}, hooks
     for w in r["windows"]:
         assert w["steps"] == steps and not w["diverged"], w
         p = w["parts"]
         assert set(bench_fsei.COUPLED_PARTS) <= set(p)
         # calls per fluid step: 3 RK3 substeps for each forcing and the Poisson solve; post-step hooks once
-        per = {"Poisson": 3, "IB": 3, "wall shell": 3, "myocardium": 3 + 1, "0D ends": 5 * 3 + 5 + 5,
-               "valves": 1, "EP": 1, "sampler": 1, "fluid": 1}
+        per = {k: 3 * reg.get(k, 0) + hooks.get(k, 0) for k in set(reg) | set(hooks)}
+        per.update(Poisson=3, fluid=1)
         assert {k: p[k]["calls"] for k in per} == {k: n * steps for k, n in per.items()}
         for k in bench_fsei.COUPLED_PARTS:
             assert p[k]["wall"] > 0.0 and math.isfinite(p[k]["cpu"]), (k, p[k])
@@ -113,3 +118,11 @@ def test_timers_change_nothing():
     assert set(a) == set(b)
     for k in a:
         assert np.array_equal(a[k], b[k], equal_nan=True), k  # activation times: NaN until activated
+
+
+def test_variants_are_scene_parameters():
+    assert bench_fsei.parse_variant("seal_points_per_edge=0, pressure_wall_mesh_ratio=1") == {
+        "seal_points_per_edge": 0, "pressure_wall_mesh_ratio": 1}
+    for bad in ("spacing_mm=2", "no_such_field=1", "seal_points_per_edge", "cfl=fast"):
+        with pytest.raises(InputError):
+            bench_fsei.parse_variant(bad)
