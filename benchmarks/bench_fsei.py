@@ -525,7 +525,8 @@ def report(results: list[dict], meta: dict) -> str:
         "",
         "**Component sum, coupling overheads not included**: each component is timed alone on the level's "
         "sizes and multiplied by how often a beat needs it; the coupled left-heart loop (hooks, 0D, exterior "
-        "forcing, output, checkpoints) is not in it and is to be timed against it. \"s per beat\" is wall "
+        "forcing, output, checkpoints) is not in it: `--coupled` times that loop itself (the section "
+        "below). \"s per beat\" is wall "
         f"time on {meta['threads']} threads from the best sample (the shared machine only adds time; the "
         "mean is beside it); \"CPU-s\" is process time (all threads). Target (issue #8): 3d-coarse one beat "
         "in under 15 min on 2 cores.",
@@ -920,10 +921,13 @@ def coupled_report(results: list[dict], meta: dict) -> str:
            "time exceeds the CPU time where the process waited)" if max(meta["load"]) > 0.5 else "")
         + f"; code at {meta['git']}. All numbers come from this one run.",
         "",
-        "**Per beat**: " + "; ".join(
-            f"{_scene(r)}: {max(coupled_beat(r, w)['wall_min'] for w in ws):.1f} min per beat, "
-            f"**{max(coupled_beat(r, w)['target_ratio'] for w in ws):.2f} x the 15-minute target**"
-            for r in results if (ws := [w for w in r["windows"] if w["steps"]])) + " (the slower window).",
+        "**Per beat** (the slower window): " + "; ".join(
+            f"{_scene(r)}: {max(coupled_beat(r, w)['wall_min'] for w in ws):.1f} min wall, "
+            f"**{max(coupled_beat(r, w)['target_ratio'] for w in ws):.2f} x the 15-minute target**, "
+            f"{max(coupled_beat(r, w)['cpu_s'] for w in ws):.0f} CPU-s"
+            for r in results if (ws := [w for w in r["windows"] if w["steps"]]))
+        + ". On a shared machine the wall time counts the waits; with 1 thread the CPU time is what the "
+        "step costs on a core of its own.",
         "",
         "**The coupled loop itself**: `build_heart_scene` + `HeartRun` (the myocardium as an immersed "
         "solid, 0D plugs, wall shell, direct-forcing IB of the rigid walls and the reduced-order "
