@@ -75,8 +75,16 @@ class HeartSceneParameters:
     #: stable at 1 under 40 kPa of tension at 2.5 mm; tests raise it to see the run fail cleanly)
     dt_scale: float = 1.0
     #: also clamp the myocardium's nodes this far above the epicardial apex (0: the base ring only; free,
-    #: the diastolic mitral jet carried the apex 10 mm and the run diverged at the onset of systole)
+    #: the diastolic mitral jet carried the apex 10 mm and the run diverged at the onset of systole;
+    #: clamped 4 mm without the pericardium, tets just above the clamp inverted in the second filling at
+    #: 0.80 s; unclamped from a systolic state, with the pericardium, the apex's nodes went non-finite
+    #: within 10 ms)
     apex_clamp_mm: float = 4.0
+    #: the pericardium: normal springs on the epicardium to its rest position (Strocchi et al. 2020,
+    #: J Biomech 101:109645, spatially varying Robin conditions), this stiff at the apex (kPa per mm of
+    #: normal displacement), falling linearly to zero at ``pericardium_reach`` of the way to the base
+    pericardium_kPa_per_mm: float = 1.0
+    pericardium_reach: float = 0.6
     ib_iterations: int = 4
     #: the endocardium's forces spread at (and its nodes moved with) k x k points per surface triangle
     #: (ImmersedSolid's sealed surface; 0: at the nodes only, which let the LV leak under pressure)
@@ -84,6 +92,10 @@ class HeartSceneParameters:
     #: the held shell behind the rigid walls, from/to this many cells off the wall (heart_walls)
     shell_inner_cells: float = 1.0
     shell_outer_cells: float = 3.0
+    #: the fraction of the velocity taken out every substep in the aorta's channel between its wall and
+    #: the shell (holding it, 1, is unstable next to the direct forcing; 0: free). At 2.5 mm in systole
+    #: the aorta lost 49 of the 65 mL/s it took in to the bath free, 24 damped at 0.5 (heart_walls)
+    channel_damping: float = 0.5
     bulk_modulus_kPa: float = 1000.0
     venous_pressure_mmHg: float = 8.0
     vein_tube_mm: float = 12.0
@@ -106,6 +118,13 @@ class HeartSceneParameters:
                 and 0.25 <= self.pressure_wall_mesh_ratio <= 1.0):
             raise InputError("pressure_wall_mesh_ratio must be between 0.25 and 1.",
                              field="pressure_wall_mesh_ratio")
+        if not (math.isfinite(self.pericardium_kPa_per_mm) and 0.0 <= self.pericardium_kPa_per_mm <= 100.0):
+            raise InputError("pericardium_kPa_per_mm must be between 0 and 100.",
+                             field="pericardium_kPa_per_mm")
+        if not (math.isfinite(self.pericardium_reach) and 0.0 < self.pericardium_reach <= 1.0):
+            raise InputError("pericardium_reach must be in (0, 1].", field="pericardium_reach")
+        if not (isinstance(self.channel_damping, (int, float)) and 0.0 <= self.channel_damping <= 1.0):
+            raise InputError("channel_damping must be between 0 and 1.", field="channel_damping")
         for name in ("viscosity_m2_per_s", "cfl", "dt_scale", "bulk_modulus_kPa", "venous_pressure_mmHg",
                      "vein_tube_mm"):
             v = getattr(self, name)
@@ -145,6 +164,35 @@ def _base_faces(heart: LeftHeart) -> TriangleMesh:
     remap = -np.ones(m.n_nodes, dtype=np.int64)
     remap[used] = np.arange(len(used))
     return TriangleMesh(m.nodes[used].copy(), remap[faces])
+
+
+def _pericardium(heart: LeftHeart, solid: TetSolid, kpa_per_mm: float, reach: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Per node: the pericardial spring stiffness (N/m: kappa(z) times the node's share of the epicardial
+    area) and the epicardium's rest outward normal; kappa falls linearly from ``kpa_per_mm`` at the apex
+    to 0 at ``reach`` of the apex-to-base height. The epicardium: the tissue's boundary faces less the
+    endocardium and the base plane."""
+    from solver.structure.solid import boundary_faces
+    x0 = solid.nodes0_m
+    bf = boundary_faces(solid.tets, x0)  # normals out of the tissue
+    endo = np.zeros(solid.n_nodes, dtype=bool)
+    nm = heart.lv_endocardium_myo
+    endo[nm[nm >= 0]] = True
+    hp = heart.params
+    zb, za = 1e-3 * hp.base_z_mm, 1e-3 * hp.lv_apex_z_mm
+    base = np.abs(x0[:, 2] - zb) < 1e-9
+    epi = bf[~(endo[bf].all(axis=1) | base[bf].all(axis=1))]
+    n2 = np.cross(x0[epi[:, 1]] - x0[epi[:, 0]], x0[epi[:, 2]] - x0[epi[:, 0]])  # 2 * area * normal
+    normals = np.zeros_like(x0)
+    for j in range(3):
+        np.add.at(normals, epi[:, j], n2)
+    area = np.linalg.norm(normals, axis=1) / 6.0  # a third of the faces' area around each node
+    ok = area > 0.0
+    normals[ok] /= (6.0 * area[ok])[:, None]
+    normals[ok] /= np.linalg.norm(normals[ok], axis=1)[:, None]
+    s = (x0[:, 2] - za) / (zb - za)
+    kappa = 1e6 * kpa_per_mm * np.clip(1.0 - s / reach, 0.0, 1.0)  # Pa/m
+    return np.where(ok, kappa * area, 0.0), normals
 
 
 def _box(heart: LeftHeart, spacing_mm: float) -> Box:
@@ -222,6 +270,9 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
     sealed = heart.lv_endocardium_myo[wall_faces] if p.seal_points_per_edge else None
     immersed = ImmersedSolid(box, solid, RHO_BLOOD, sealed_faces=sealed,
                              seal_points_per_edge=max(1, p.seal_points_per_edge))
+    if p.pericardium_kPa_per_mm > 0.0:
+        k, normals = _pericardium(heart, solid, p.pericardium_kPa_per_mm, p.pericardium_reach)
+        immersed.set_tether(k, normals)
     dt_solid = p.dt_scale * immersed.time_step_estimate()
     stepping = TimeStepping(viscous="explicit", cfl=p.cfl, advection=p.advection, dt_max_s=dt_solid)
     fluid = FluidSolver(box, FluidParameters(kinematic_viscosity_m2_per_s=p.viscosity_m2_per_s,
@@ -271,6 +322,10 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
         inlets.append(end)
 
     fluid.add_forcing(shell)  # before the direct forcing, which then sees u* = 0 in the shell
+    if p.channel_damping > 0.0:  # the aorta's channel between its wall and the shell, damped
+        channel = shell_mask(box, [(fine.aorta.nodes, fine.aorta.faces)], free, solid.nodes0_m, inner=0.0,
+                             outer=p.shell_inner_cells)
+        fluid.add_forcing(WallShell(box, channel | shell.cells, fraction=p.channel_damping, exclude=shell))
     valves = HeartValves(heart, case, box, RHO_BLOOD)
     ib = ImmersedBoundary(box, [*rigid, *valves.bodies], iterations=p.ib_iterations,
                           density_kg_per_m3=RHO_BLOOD)

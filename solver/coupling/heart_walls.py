@@ -30,8 +30,18 @@ closed cusps let into the LV; 4 forcing sweeps unless said):
   of 32 at 3.4 ms. A second projection after each step with the shell held again: no change.
 
 So the diffuse direct-forcing wall leaks under the aortic pressure at these grids whatever is held
-behind it, and what would seal it (holding the fluid at the wall itself) is unstable here. The leak
-is the coupled levels' largest error (``docs/left-heart.md``).
+behind it, and what would seal it (holding the fluid at the wall itself) is unstable here.
+
+What the scene does now (measured at 2.5 mm, normal case, in systole: windows from the run's state at
+0.30 s, 73 mmHg in the LV, the aortic valve open; the leak is the aortic annulus' flux less the outlet
+plug's):
+
+- the aorta and the base meshed at half the cell (``pressure_wall_mesh_ratio``): in 10 ms the aorta
+  lost 82 of the 84 mL/s it took in at the cell's mesh, 49 of 65 at half; the base 57 -> 5.6 mL/s;
+- the channel between the aorta's wall and the shell damped (this class with ``fraction`` 0.5,
+  ``exclude`` the held shell; ``channel_damping``): over 20 ms 15 mL/s lost against 36 undamped,
+  stable; held (``fraction`` 1) the leak fell to 2 mL/s but the flow blew up within 18 ms, as with
+  ``inner = 0``.
 """
 
 from __future__ import annotations
@@ -94,11 +104,20 @@ def staggered_masks(box: Box, cells: np.ndarray) -> list[np.ndarray]:
 
 
 class WallShell:
-    """Forcing ``u* = 0`` on the staggered points of a shell (see the module docstring)."""
+    """Forcing ``u* = (1 - fraction) u`` on the staggered points of a shell (see the module docstring):
+    ``fraction`` 1 holds them (``u* = 0``), less damps them. The force is set, not added, at those
+    points (what forcings before it put there is replaced); ``exclude``: leave out the points of
+    another shell (a damped channel around a held shell)."""
 
-    def __init__(self, box: Box, cells: np.ndarray):
+    def __init__(self, box: Box, cells: np.ndarray, fraction: float = 1.0, exclude: WallShell | None = None):
+        if not 0.0 < fraction <= 1.0:
+            raise InputError("fraction must be in (0, 1].", field="fraction")
         self.cells = cells
+        self.fraction = float(fraction)
         self._idx = [np.flatnonzero(m) for m in staggered_masks(box, cells)]
+        if exclude is not None:  # the points another shell forces (it sets its force; so does this)
+            self._idx = [np.setdiff1d(i, j, assume_unique=True) for i, j in zip(self._idx, exclude._idx,
+                                                                                 strict=True)]
         self._buf = [np.zeros(len(i)) for i in self._idx]
 
     @property
@@ -106,7 +125,7 @@ class WallShell:
         return int(sum(len(i) for i in self._idx))
 
     def __call__(self, stage: Substep) -> None:
-        inv = -1.0 / stage.dt_substep_s
+        inv = -self.fraction / stage.dt_substep_s
         for idx, buf, u, f in zip(self._idx, self._buf, (stage.u, stage.v, stage.w),
                                   (stage.fx, stage.fy, stage.fz), strict=True):
             np.take(u, idx, out=buf)

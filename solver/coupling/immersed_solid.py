@@ -184,6 +184,38 @@ class ImmersedSolid(PeskinHooks):
         elif tension is not None:
             self.set_tension(tension)
         self._seal(sealed_faces, seal_points_per_edge)
+        self._tk = np.zeros(0)
+        self._tn = np.zeros((0, 3))
+        self._td = np.zeros(0)
+
+    # ---- tether -------------------------------------------------------------------------------
+    def set_tether(self, stiffness_N_per_m: np.ndarray, normals: np.ndarray) -> None:
+        """Normal springs to the rest positions (a pericardium, as spatially varying Robin conditions
+        on the epicardium): ``F_i = -k_i ((X_i - X0_i) . n_i) n_i`` at every node, ``k`` (N,) in N/m
+        (0 where free), ``n`` (N, 3) unit rest normals. Their stiffness is part of the step limit
+        (:meth:`stiffness_bound`)."""
+        k = np.asarray(stiffness_N_per_m, dtype=float)
+        n = np.asarray(normals, dtype=float)
+        if k.shape != (self.solid.n_nodes,) or not (np.isfinite(k).all() and (k >= 0.0).all()):
+            raise InputError("The tether stiffness must be one finite value >= 0 per node.", field="tether")
+        if n.shape != (self.solid.n_nodes, 3) or not np.isfinite(n).all():
+            raise InputError("The tether normals must be (N, 3) and finite.", field="tether")
+        on = np.flatnonzero(k > 0.0)
+        self._tidx = on
+        self._tk = k[on].copy()
+        self._tn = n[on] / np.linalg.norm(n[on], axis=1)[:, None]
+        self._td = np.zeros(len(on))
+        self._tk_all = k.copy()
+
+    def _tether_forces(self, x: np.ndarray, F: np.ndarray) -> float:
+        """Adds the tether's forces at ``x`` to ``F``; returns its energy (J)."""
+        if not len(self._tk):
+            return 0.0
+        i = self._tidx
+        d = self._td
+        np.einsum("ij,ij->i", x[i] - self.solid.nodes0_m[i], self._tn, out=d)
+        F[i] -= (self._tk * d)[:, None] * self._tn
+        return 0.5 * float(np.dot(self._tk, d * d))
 
     # ---- sealed surface -----------------------------------------------------------------------
     def _seal(self, faces: np.ndarray | None, k: int) -> None:
@@ -319,6 +351,7 @@ class ImmersedSolid(PeskinHooks):
             self._seal_stencils(self._xs)
         ta = self._ta_Pa if self._active else self._no_ta
         self.elastic_energy_J = sol._eval(self._xs, self._F, 1, ta, 0)  # passive + active, one pass
+        self.elastic_energy_J += self._tether_forces(self._xs, self._F)
         jmin = float(sol._stats[0])
         if not (jmin > 0.0 and math.isfinite(self.elastic_energy_J)):
             cause = "inverted" if jmin <= 0.0 else "nan"
@@ -401,6 +434,8 @@ class ImmersedSolid(PeskinHooks):
                         np.zeros((sol.n_tets, 3, 3)), bw, 1, np.zeros_like(sol.x), stats)
         k = np.zeros(sol.n_nodes)
         np.add.at(k, sol.tets.reshape(-1), np.repeat(sol.volume0_m3 * bw[:, 0] * sol._gamma, 4))
+        if len(self._tk):
+            k += self._tk_all
         k[sol.clamped] = 0.0
         lam = 0.0
         grid = np.zeros(self.box.padded_shape)

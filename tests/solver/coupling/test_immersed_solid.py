@@ -173,6 +173,34 @@ def test_sealed_nodes_move_with_the_projected_velocity(heart):
     assert float(np.sqrt(np.mean(a * a))) < float(np.sqrt(np.mean(b * b)))
 
 
+def test_tether_pulls_back_along_the_normal_and_enters_the_step_limit(heart):
+    fluid, solid, ib = scene(heart)
+    dt_free = ib.time_step_estimate()
+    rng = np.random.default_rng(3)
+    n = rng.normal(size=solid.x.shape)
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    k = np.zeros(solid.n_nodes)
+    k[::7] = 50.0
+    ib.set_tether(k, n)
+    d = rng.normal(size=solid.x.shape) * 1e-4
+    F = np.zeros_like(solid.x)
+    energy = ib._tether_forces(solid.nodes0_m + d, F)
+    dn = np.einsum("ij,ij->i", d, n)
+    E = -(k * dn)[:, None] * n
+    assert float(np.abs(F - E).max()) < 1e-12 * float(np.abs(E).max()), (np.abs(F - E).max(), np.abs(E).max())
+    assert energy == pytest.approx(0.5 * float(np.dot(k, dn * dn)), rel=1e-12)
+    # springs far stiffer than the tissue set the step: ~ 1/sqrt(k) (the bound is additive in k)
+    assert ib.time_step_estimate() <= dt_free
+    ib.set_tether(np.full(solid.n_nodes, 1e6), n)
+    dt6 = ib.time_step_estimate()
+    ib.set_tether(np.full(solid.n_nodes, 4e6), n)
+    assert ib.time_step_estimate() / dt6 == pytest.approx(0.5, rel=0.05)
+    with pytest.raises(InputError):
+        ib.set_tether(np.full(solid.n_nodes, -1.0), n)
+    with pytest.raises(InputError):
+        ib.set_tether(k, n[:5])
+
+
 def test_inputs_and_inversion(heart):
     fluid, solid, ib = scene(heart)
     with pytest.raises(InputError):
