@@ -897,11 +897,14 @@ def coupled_beat(r: dict, w: dict) -> dict:
 
 
 def coupled_bandwidth(r: dict, w: dict) -> dict:
-    """The fluid's share of the step (fluid + Poisson) against bytes / triad + the FFTs' time."""
+    """The fluid's share of the step (fluid + Poisson) against bytes / triad + the FFTs' time, in wall
+    time and in CPU time per thread (what the fluid ran, without the waits of a shared machine)."""
     by = r["bytes"]["rk3"] + r["bytes"]["forcing_arrays"]
     bound = by / (r["triad_GBs"] * 1e9) + 1e-3 * r["fft_ms"]
     fluid = (w["parts"]["fluid"]["wall"] + w["parts"]["Poisson"]["wall"]) / w["steps"]
-    return dict(bytes=by, bound_s=bound, fluid_s=fluid, ratio=fluid / bound)
+    cpu = (w["parts"]["fluid"]["cpu"] + w["parts"]["Poisson"]["cpu"]) / (w["steps"] * r["threads"])
+    return dict(bytes=by, bound_s=bound, fluid_s=fluid, ratio=fluid / bound, fluid_cpu_s=cpu,
+                cpu_ratio=cpu / bound)
 
 
 def _scene(r: dict) -> str:
@@ -921,13 +924,21 @@ def coupled_report(results: list[dict], meta: dict) -> str:
            "time exceeds the CPU time where the process waited)" if max(meta["load"]) > 0.5 else "")
         + f"; code at {meta['git']}. All numbers come from this one run.",
         "",
-        "**Per beat** (the slower window): " + "; ".join(
-            f"{_scene(r)}: {max(coupled_beat(r, w)['wall_min'] for w in ws):.1f} min wall, "
-            f"**{max(coupled_beat(r, w)['target_ratio'] for w in ws):.2f} x the 15-minute target**, "
-            f"{max(coupled_beat(r, w)['cpu_s'] for w in ws):.0f} CPU-s"
-            for r in results if (ws := [w for w in r["windows"] if w["steps"]]))
-        + ". On a shared machine the wall time counts the waits; with 1 thread the CPU time is what the "
-        "step costs on a core of its own.",
+        "**Per beat** (the slower window of each scene; wall time, then CPU time, each against the "
+        "15 minutes): "]
+    summary = []
+    for r in results:
+        ws = [w for w in r["windows"] if w["steps"]]
+        if ws:
+            wall = max(coupled_beat(r, w)["wall_min"] for w in ws)
+            cpu = max(coupled_beat(r, w)["cpu_s"] for w in ws)
+            summary.append(f"{_scene(r)}: {wall:.1f} min wall ({wall * 60 / TARGET_S:.2f} x), "
+                           f"**{cpu / 60:.1f} CPU-min ({cpu / TARGET_S:.2f} x)**")
+    lines[-1] += "; ".join(summary) + (
+        ". On a shared machine the wall time counts the waits for a core; with 1 thread the CPU time is "
+        "about what the step takes on a core of its own (memory traffic still shared); with 2 threads "
+        "the CPU time is the sum over both.")
+    lines += [
         "",
         "**The coupled loop itself**: `build_heart_scene` + `HeartRun` (the myocardium as an immersed "
         "solid, 0D plugs, wall shell, direct-forcing IB of the rigid walls and the reduced-order "
@@ -971,34 +982,41 @@ def coupled_report(results: list[dict], meta: dict) -> str:
               "(STREAM triad before and after the windows, the best): bytes = the explicit RK3 step as "
               "`bench_fluid.step_bytes` counts them (the kernels' minimum traffic with perfect cache "
               "reuse) + the dense forcing path, 12 padded fields per substep (the force arrays zeroed, "
-              "then added to the velocity); bound = bytes / triad + the Poisson FFTs' time (timed alone).",
+              "then added to the velocity); bound = bytes / triad + the Poisson FFTs' time (timed alone). "
+              "CPU / threads: the fluid's CPU time averaged over its threads (an idle thread counts "
+              "nothing, so with 2 threads on busy cores it undercounts).",
               "",
               "| scene | window | triad GB/s | MB per step | bytes per cell | bound ms | fluid ms per step "
-              "| fluid / bound |", "|---|---|---|---|---|---|---|---|"]
+              "(wall; CPU / threads) | fluid / bound (wall; CPU) |", "|---|---|---|---|---|---|---|---|"]
     for r, w in timed:
         bw = coupled_bandwidth(r, w)
         lines.append(f"| {_scene(r)} | {w['label']} | {r['triad_GBs']:.1f} | {bw['bytes'] / 1e6:.0f} | "
                      f"{bw['bytes'] / r['n_cells']:.0f} | {1e3 * bw['bound_s']:.1f} | "
-                     f"{1e3 * bw['fluid_s']:.1f} | {bw['ratio']:.2f} |")
+                     f"{1e3 * bw['fluid_s']:.1f}; {1e3 * bw['fluid_cpu_s']:.1f} | {bw['ratio']:.2f}; "
+                     f"{bw['cpu_ratio']:.2f} |")
+    lines.append("")
+    r0 = results[0]
+    lines.append(f"Every scene: forcings {r0['registered']}, post-step hooks {r0['hooks']} (per part). "
+                 "The step is the cap `sensors['dt_solid_s']` (the immersed myocardium's explicit-force "
+                 "limit) on the \"capped steps\"; the CFL limit (cfl / max sum |u_i| / h, the \"min CFL "
+                 "dt\" column) binds only above sum |u_i| = cfl h / cap (below, per scene).")
     lines.append("")
     for r in results:
-        u_bind = r["cfl"] * 1e-3 * r["h_mm"] / r["dt_solid_s"]
         s = (f"- {_scene(r)}: {r['markers']} direct-forcing markers, {r['tets']} tets, {r['ep_nodes']} EP "
-             f"nodes; forcings {r['registered']}, post-step hooks {r['hooks']}; scene built in "
-             f"{r['build_s']:.0f} s. The step cap "
-             f"`sensors['dt_solid_s']` = {r['dt_solid_s'] * 1e6:.1f} us (the immersed myocardium's "
-             f"explicit-force limit) bound every capped step; the CFL limit ({r['cfl']:g} / max sum "
-             f"|u_i| / h, the \"min CFL dt\" column) binds only above sum |u_i| = {u_bind:.1f} m/s.")
+             f"nodes; scene built in {r['build_s']:.0f} s; cap {r['dt_solid_s'] * 1e6:.1f} us, the CFL "
+             f"binding above {r['cfl'] * 1e-3 * r['h_mm'] / r['dt_solid_s']:.1f} m/s.")
+        if (r["registered"], r["hooks"]) != (r0["registered"], r0["hooks"]):
+            s += f" Forcings {r['registered']}, hooks {r['hooks']}."
         ea = r.get("ep_alone")
         if ea:
-            s += (f" EP alone from {ea['from_ms']:.1f} to {ea['to_ms']:g} ms: {ea['wall_s']:.1f} s "
+            s += (f" EP alone {ea['from_ms']:.1f} -> {ea['to_ms']:g} ms: {ea['wall_s']:.1f} s "
                   f"({ea['wall_ms_per_ms']:.1f} ms per simulated ms).")
         for w in r["windows"]:
             if w.get("diverged"):
                 s += f" The {w['label']} window diverged after {w['steps']} timed steps: {w['diverged']}"
             elif "ta_lv_mean_kPa" in w:
-                s += (f" {w['label']}: EP {w['ep_blocks']} blocks, LV tension "
-                      f"{w['ta_lv_mean_kPa']:.1f} kPa mean, {w['ta_lv_max_kPa']:.1f} max at its end.")
+                s += (f" {w['label']}: {w['ep_blocks']} EP blocks, LV tension {w['ta_lv_mean_kPa']:.1f} kPa "
+                      f"mean, {w['ta_lv_max_kPa']:.1f} max.")
         lines.append(s)
     return "\n".join(lines)
 
@@ -1016,6 +1034,23 @@ def _git_state() -> str:
         return "(git not available)"
     changed = [ln[3:] for ln in dirty if ln.strip()]
     return f"{head}" + (f" with uncommitted changes to {', '.join(changed)}" if changed else "")
+
+
+def coupled_output(results: list[dict], meta: dict, args: argparse.Namespace,
+                   write_json: bool = True) -> list[dict]:
+    """Print the coupled report; write its JSON (``--json``) and its section of the document
+    (``--write-doc``)."""
+    text = coupled_report(results, meta)
+    print()
+    print(text)
+    if args.json and write_json:
+        args.json.write_text(json.dumps(dict(meta=meta, coupled=results), indent=1, default=float))
+    if args.write_doc:
+        if min(r["h_mm"] for r in results) > 2.5:
+            raise SystemExit("--write-doc needs the 3d-coarse scene (--coupled-mm 2.5)")
+        write_doc(text, C_BEGIN, C_END, "## The coupled loop, timed by part")
+        print(f"\nwrote {DOC.relative_to(ROOT)}")
+    return results
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
@@ -1043,6 +1078,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
                     help="besides the default scene, scenes with these HeartSceneParameters overrides, "
                     "each 'key=value,key=value' (e.g. 'seal_points_per_edge=0,pressure_wall_mesh_ratio=1')")
     ap.add_argument("--write-doc", action="store_true", help=f"rewrite the marked section of {DOC.name}")
+    ap.add_argument("--from-json", type=Path, help="with --coupled: no timing, the report of a JSON that "
+                    "--coupled --json wrote (its measurements, its command)")
     ap.add_argument("--json", type=Path, help="also write the measurements as JSON here")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
@@ -1053,6 +1090,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
                              field="coupled_steps")
         if args.checkpoint is not None and len(args.coupled_mm) != 1:
             raise InputError("--checkpoint needs exactly one --coupled-mm.", field="checkpoint")
+        if args.from_json is not None:
+            data = json.loads(args.from_json.read_text())
+            return coupled_output(data["coupled"], data["meta"], args, write_json=False)
         variants = [{}, *(parse_variant(v) for v in args.variants)]
         results = [measure_coupled(h, args.coupled_steps, args.coupled_warm, th, args.severity,
                                    args.ep_active_ms, args.checkpoint, var)
@@ -1068,17 +1108,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
                     machine=f"{platform.machine()} {platform.processor() or ''}".strip(), cpus=os.cpu_count(),
                     load=(load0, os.getloadavg()[0]), nice=os.nice(0), steps=args.coupled_steps,
                     warm=args.coupled_warm, ep_active_ms=args.ep_active_ms, git=_git_state())
-        text = coupled_report(results, meta)
-        print()
-        print(text)
-        if args.json:
-            args.json.write_text(json.dumps(dict(meta=meta, coupled=results), indent=1, default=float))
-        if args.write_doc:
-            if min(args.coupled_mm) > 2.5:
-                raise SystemExit("--write-doc needs the 3d-coarse scene (--coupled-mm 2.5)")
-            write_doc(text, C_BEGIN, C_END, "## The coupled loop, timed by part")
-            print(f"\nwrote {DOC.relative_to(ROOT)}")
-        return results
+        return coupled_output(results, meta, args)
     if args.tiny:
         specs = [TINY]
     else:

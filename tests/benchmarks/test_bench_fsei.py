@@ -90,8 +90,11 @@ def test_coupled_loop_is_timed_by_part(tmp_path, capsys):
     assert data["coupled"][0]["windows"][1]["parts"]["EP"]["calls"] == steps
     assert data["meta"]["steps"] == steps and len(data["meta"]["load"]) == 2 and "git" in data["meta"]
     for part in ("| 3 mm, 1 thr. | 40x40x53 | rest |", "| 3 mm, 1 thr. | EP active |", "fluid / bound",
-                 "x the 15-minute target"):
+                 "against the 15 minutes"):
         assert part in text, part
+    # the report re-rendered from the JSON alone is the same report
+    bench_fsei.main(["--coupled", "--from-json", str(out)])
+    assert capsys.readouterr().out.strip() == text[text.index("Regenerate with"):].strip()
 
 
 def test_timers_change_nothing():
