@@ -32,9 +32,13 @@ at a whole period, the His bundle fires ``av_delay_ms`` later), the LV nodes' tr
 (mV, :meth:`HeartEP.potentials_mV`), their positions (the moving myocardium, m) and the LA wall's
 potential, with the EP's own time (it lags the fluid by less than one EP block).
 
-Cost (measured with ``tests/solver/coupling/test_heart_snapshot.py``'s scene at 3.5 mm, 35 x 35 x 47 cells,
-2442 aorta faces + 5 leaflets, 2 cores): one peak snapshot about 7 ms, against about 60 ms of a fluid step;
-the steps with no new maximum cost one comparison.
+Cost. A new maximum only copies the step's padded fields (u, v, w, p) and the leaflets' nodes into the
+state; the loads and the plane are evaluated once from that copy, by :meth:`HeartSnapshot.fields`.
+Measured (the scene of ``run_heart(Case(severity="normal"), beats=0.0008,
+params=HeartSceneParameters(spacing_mm=h))``, then ``_peak`` 20 times and ``fields()`` 3 times, 2 shared
+cores): at 2.5 mm (48 x 48 x 64 cells, 23506 aorta faces at half the cell, 890 leaflet faces) keeping a
+step 0.5 ms and the evaluation 74 ms once, against 155 ms of a fluid step; at 3.5 mm 0.9 ms and 62 ms
+against 290 ms. The state adds 5.3 MB to a 2.5 mm checkpoint.
 """
 
 from __future__ import annotations
@@ -112,13 +116,15 @@ class HeartSnapshot:
         ``[-av_delay, period - av_delay)``, so that it falls inside the kept beat).
     plane_spacing_mm : the symmetry-plane grid's spacing (default: the fluid's cell).
     probe_cells : LoadEvaluator's probe distance, cells.
+    name : the checkpoint keys' prefix is ``obs_<name>_`` (two snapshots of one run need two names).
     """
-
-    prefix = "obs_snap_"
 
     def __init__(self, t_from_s: float = 0.0,
                  potential_after_his_ms: Sequence[float] = POTENTIAL_AFTER_HIS_MS,
-                 plane_spacing_mm: float | None = None, probe_cells: float = 1.5):
+                 plane_spacing_mm: float | None = None, probe_cells: float = 1.5, name: str = "snap"):
+        if not (isinstance(name, str) and name.isidentifier() and name.isascii() and len(name) <= 20):
+            raise InputError("name must be a short identifier.", field="name")
+        self.prefix = f"obs_{name}_"
         if not (math.isfinite(t_from_s) and t_from_s >= 0.0):
             raise InputError("t_from_s must be a finite time >= 0.", field="t_from_s")
         offs = [float(x) for x in potential_after_his_ms]
@@ -192,15 +198,16 @@ class HeartSnapshot:
         self.la_faces = np.asarray(ep.la_mesh.cells, dtype=np.int64)
         n_v, n_lv, n_la = len(self.after_his_ms), sc.solid.x.shape[0], self.la_nodes_m.shape[0]
         # ---- the state (what checkpoints carry)
+        self._nu = float(sc.fluid.nu)
         self._st: dict[str, np.ndarray] = {
             "q_best": np.array(-math.inf), "have": np.array(0), "time_s": np.array(math.nan),
-            "step": np.array(-1), "wss_Pa": np.full((n_all, 2), math.nan),
-            "pressure_Pa": np.full((n_all, 2), math.nan), "leaflet_nodes_m": np.zeros((n_leaflet_nodes, 3)),
-            "plane_velocity_m_per_s": np.zeros((len(pts), 3)), "plane_pressure_Pa": np.zeros(len(pts)),
+            "step": np.array(-1), **{f"fluid_{c}": np.zeros_like(sc.fluid.padded[c]) for c in "uvwp"},
+            "leaflet_nodes_m": np.zeros((n_leaflet_nodes, 3)),
             "vm_taken": np.zeros(n_v, dtype=np.uint8), "vm_time_ms": np.full(n_v, math.nan),
             "vm_step_time_s": np.full(n_v, math.nan), "vm_lv_mV": np.zeros((n_v, n_lv)),
             "vm_la_mV": np.zeros((n_v, n_la)), "vm_lv_nodes_m": np.zeros((n_v, n_lv, 3)),
         }
+        self._evaluated: dict[str, np.ndarray] | None = None
         sc.fluid.add_post_step(self)
 
     # ---- the hook -----------------------------------------------------------------------------------
@@ -217,28 +224,41 @@ class HeartSnapshot:
                 self._potential(int(j), time_s)
 
     def _peak(self, fl: FluidSolver, step: int, time_s: float, q: float) -> None:
+        """Keep the step: its padded fields and the leaflets' nodes (the loads and the plane are evaluated
+        from them once, by :meth:`fields`)."""
         import time
 
         t0 = time.perf_counter()
-        sc, st = self._run.scene, self._st
-        nodes = sc.valves.nodes()
-        b = self._bounds
-        for k, (x, f) in enumerate(zip(nodes, self.leaflet_faces, strict=True)):
-            s, e = int(b[k]), int(b[k + 1])
-            self._X[s:e], self._N[s:e], self._A[s:e] = face_geometry(x, f)
-        ev = self._ev
-        ev.evaluate(fl.padded, self._X, self._N, self._A, RHO_BLOOD, fl.nu)
-        np.copyto(st["wss_Pa"], ev.wss_Pa)
-        np.copyto(st["pressure_Pa"], ev.pressure_Pa)
-        np.copyto(st["leaflet_nodes_m"], np.concatenate(nodes))
-        vel = st["plane_velocity_m_per_s"]
-        for a, (M, comp) in enumerate(zip(self._Mu, "uvw", strict=True)):
-            vel[:, a] = M @ fl.padded[comp].reshape(-1)
-        st["plane_pressure_Pa"][:] = self._Mp @ fl.padded["p"].reshape(-1)
+        st = self._st
+        for c in "uvwp":
+            np.copyto(st[f"fluid_{c}"], fl.padded[c])
+        np.concatenate(self._run.scene.valves.nodes(), out=st["leaflet_nodes_m"])
         st["q_best"], st["have"] = np.array(float(q)), np.array(1)
         st["time_s"], st["step"] = np.array(float(time_s)), np.array(int(step))
+        self._evaluated = None
         self.snapshot_wall_s += time.perf_counter() - t0
         self.n_snapshots += 1
+
+    def _evaluate(self) -> dict[str, np.ndarray]:
+        """WSS and pressure per face (both sides) and the plane's velocity and pressure of the kept step."""
+        if self._evaluated is not None:
+            return self._evaluated
+        st = self._st
+        padded = {c: st[f"fluid_{c}"] for c in "uvwp"}
+        b = self._bounds
+        n0 = 0
+        for k, f in enumerate(self.leaflet_faces):
+            s, e = int(b[k]), int(b[k + 1])
+            x = st["leaflet_nodes_m"][n0:n0 + self._leaflet_n_nodes[k]]
+            n0 += self._leaflet_n_nodes[k]
+            self._X[s:e], self._N[s:e], self._A[s:e] = face_geometry(x, f)
+        ev = self._ev
+        ev.evaluate(padded, self._X, self._N, self._A, RHO_BLOOD, self._nu)
+        vel = np.stack([M @ padded[c].reshape(-1) for M, c in zip(self._Mu, "uvw", strict=True)], axis=1)
+        self._evaluated = {"wss_Pa": ev.wss_Pa.copy(), "pressure_Pa": ev.pressure_Pa.copy(),
+                           "plane_velocity_m_per_s": vel,
+                           "plane_pressure_Pa": np.asarray(self._Mp @ padded["p"].reshape(-1))}
+        return self._evaluated
 
     def _potential(self, k: int, time_s: float) -> None:
         sc, st = self._run.scene, self._st
@@ -255,6 +275,17 @@ class HeartSnapshot:
         return {self.prefix + k: v.copy() for k, v in self._st.items()}
 
     def restore(self, st: dict[str, np.ndarray]) -> None:
+        """Set the state of :meth:`state` back. A checkpoint written without this observer is accepted only
+        if it was taken before anything would have been recorded (before the window and the first
+        potential snapshot); later, the snapshot would silently miss steps: InputError."""
+        if not any(k.startswith(self.prefix) for k in st):
+            t_ms = 1e3 * self._run.scene.fluid.time_s
+            first = min([1e3 * self.t_from_s, *self.potential_target_ms.tolist()])
+            if t_ms < first - 1e-9:
+                return
+            raise InputError(f"The checkpoint (t = {t_ms:.1f} ms) has no peak-systole snapshot and was taken "
+                             f"after its window began ({first:.1f} ms); run again from the start.",
+                             field="checkpoint_path")
         for k, arr in self._st.items():
             key = self.prefix + k
             if key not in st:
@@ -264,6 +295,7 @@ class HeartSnapshot:
                 raise InputError(f"The checkpoint's {key} has shape {val.shape}, expected {arr.shape}.",
                                  field="checkpoint_path")
             self._st[k] = val.astype(arr.dtype, copy=True)
+        self._evaluated = None
 
     # ---- the result ---------------------------------------------------------------------------------
     @property
@@ -283,7 +315,7 @@ class HeartSnapshot:
             potential: his_ms, after_his_ms, taken, time_ms, lv_cells, lv_nodes_m (S, N, 3), lv_mV (S, N),
                        la_nodes_m, la_faces, la_mV (S, M)
         """
-        st = self._st
+        st = {**self._st, **self._evaluate()}
         b = self._bounds
         na = int(b[0])
         rows = np.arange(na)

@@ -20,6 +20,7 @@ from solver.errors import InputError
 PARAMS = HeartSceneParameters(spacing_mm=3.5)
 BEATS = 0.005  # 5 ms at 60 bpm
 T_FROM = 0.002
+T_LATE = 0.0047
 #: 2 ms and 3.5 ms into the beat (the His bundle fires at 160 ms): the LA is being excited from the
 #: Bachmann bundle (t = 0), the LV is still at rest
 AFTER_HIS = (-158.0, -156.5)
@@ -32,12 +33,14 @@ def _observer() -> HeartSnapshot:
 @pytest.fixture(scope="module")
 def straight():
     ob = _observer()
-    run = run_heart(Case(severity="normal"), beats=BEATS, params=PARAMS, chunk_s=0.0025, observers=[ob])
-    return run, ob
+    # a second window over the last steps, where the flux (negative from rest) rises again
+    late = HeartSnapshot(t_from_s=T_LATE, potential_after_his_ms=(), name="late")
+    run = run_heart(Case(severity="normal"), beats=BEATS, params=PARAMS, chunk_s=0.0025, observers=[ob, late])
+    return run, ob, late
 
 
 def test_snapshot_is_the_window_step_of_largest_aortic_flux(straight):
-    run, ob = straight
+    run, ob, _ = straight
     s = run.series()
     win = s["t_s"] >= T_FROM
     i = int(np.nonzero(win)[0][np.argmax(s["q_av_m3_per_s"][win])])
@@ -59,8 +62,19 @@ def test_snapshot_is_the_window_step_of_largest_aortic_flux(straight):
     assert f["plane"]["pressure_Pa"].max() < 12e3 and ao["pressure_Pa"][ao["wall"]].max() < 12e3
 
 
+def test_a_new_maximum_replaces_the_snapshot(straight):
+    run, _, late = straight
+    s = run.series()
+    win = np.nonzero(s["t_s"] >= T_LATE)[0]
+    q = s["q_av_m3_per_s"][win]
+    rises = 1 + int(np.sum(q[1:] > np.maximum.accumulate(q)[:-1]))
+    assert rises >= 2 and late.n_snapshots == rises
+    assert late.fields()["peak"]["time_s"] == s["t_s"][win[np.argmax(q)]]
+    assert late.state()["obs_late_have"] == 1 and "obs_snap_have" not in late.state()
+
+
 def test_potential_snapshots_at_their_times(straight):
-    run, ob = straight
+    run, ob, _ = straight
     pot = ob.fields()["potential"]
     assert pot["his_ms"] == pytest.approx(160.0)
     assert pot["taken"].all()
@@ -83,7 +97,7 @@ def test_linear_shear_flow_gives_the_exact_wss_and_plane(straight):
     normal n the traction is t = rho nu G (n_z e_x + n_x e_z) and WSS = |t - (t.n) n|, the same on both
     sides; the plane's pressure is rho a . X and its velocity (0, 0, G x) at its points, all exact for
     MLS and trilinear interpolation of linear fields (away from the box's walls)."""
-    run, ob = straight
+    run, ob, _ = straight
     fl = run.scene.fluid
     box = run.scene.box
     saved = {k: fl.padded[k].copy() for k in "uvwp"}
@@ -133,7 +147,7 @@ def test_linear_shear_flow_gives_the_exact_wss_and_plane(straight):
 
 
 def test_checkpoint_resume_keeps_the_snapshot_bit_identical(straight, tmp_path):
-    run, ob = straight
+    run, ob, _ = straight
     ck = tmp_path / "ck.npz"
     first = _observer()
     run_heart(Case(severity="normal"), beats=BEATS, params=PARAMS, chunk_s=0.0025, checkpoint_path=ck,
@@ -153,3 +167,28 @@ def test_bad_inputs():
         HeartSnapshot(t_from_s=-1.0)
     with pytest.raises(InputError, match="plane_spacing_mm"):
         HeartSnapshot(plane_spacing_mm=0.01)
+
+
+def test_a_checkpoint_without_the_snapshot_resumes_only_before_its_window(tmp_path):
+    ck = tmp_path / "ck.npz"
+    run_heart(Case(severity="normal"), beats=BEATS, params=PARAMS, chunk_s=0.0025, checkpoint_path=ck,
+              stop_after_s=0.0)  # 2.5 ms, written with no observer
+    late = HeartSnapshot(t_from_s=T_FROM, potential_after_his_ms=(-157.0,))
+    with pytest.raises(InputError, match="run again from the start"):
+        run_heart(Case(severity="normal"), beats=BEATS, params=PARAMS, chunk_s=0.0025, checkpoint_path=ck,
+                  observers=[late])
+    fresh = HeartSnapshot(t_from_s=0.003, potential_after_his_ms=(-157.0,))  # both after 2.5 ms
+    run = run_heart(Case(severity="normal"), beats=BEATS, params=PARAMS, chunk_s=0.0025, checkpoint_path=ck,
+                    observers=[fresh])
+    assert fresh.taken and fresh.fields()["peak"]["time_s"] >= 0.003
+    assert fresh.fields()["potential"]["taken"].all() and run.scene.fluid.time_s == pytest.approx(BEATS)
+
+
+def test_the_observer_only_reads(straight):
+    """The same run without the observer is the same bit for bit (records and myocardium)."""
+    run, ob, late = straight
+    bare = run_heart(Case(severity="normal"), beats=BEATS, params=PARAMS, chunk_s=0.0025)
+    a, b = run.series(), bare.series()
+    for k in a:
+        assert np.array_equal(a[k], b[k]), k
+    assert np.array_equal(run.scene.solid.x, bare.scene.solid.x)
