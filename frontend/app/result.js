@@ -75,7 +75,8 @@ export function imageLabel(name) {
   return labelOf(name.replace(/_png$/, "")).replace(/^Wss\b/, "WSS");
 }
 
-/** The 3D metrics of a valve-in-root result, in this order, with their labels and units. */
+/** The 3D metrics of a valve-in-root or left-heart result (those it has), in this order, with their labels
+ * and units. */
 export const VALVE_3D_METRICS = [
   ["jet_velocity_peak_m_per_s", "Peak jet velocity", "m/s"],
   ["tpd_mean_mmHg", "Mean pressure drop (TPD)", "mmHg"],
@@ -83,6 +84,8 @@ export const VALVE_3D_METRICS = [
   ["goa_cm2", "Geometric AVA (orifice of the cusps)", "cm²"],
   ["leaflet_wss_max_Pa", "Leaflet WSS, max", "Pa"],
   ["leaflet_wss_p99_Pa", "Leaflet WSS, 99th percentile", "Pa"],
+  ["max_wss_aorta_Pa", "Aortic wall WSS at peak systole, max", "Pa"],
+  ["max_wss_leaflets_Pa", "Leaflet WSS at peak systole, max (five leaflets)", "Pa"],
 ];
 
 /** True when a result comes from a 3D level: its level lists 3D outputs, or it has 3D metrics. */
