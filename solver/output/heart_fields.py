@@ -195,7 +195,8 @@ def export_vtk(result_h5: str | os.PathLike, out_dir: str | os.PathLike) -> dict
     - ``myocardium_potential_<k>.vtu`` (tets at their positions, point data ``potential_mV``) and
       ``la_potential_<k>.vtp`` for each potential snapshot ``k`` (field data ``time_ms``, ``after_his_ms``).
 
-    File names are fixed or built from an index; nothing read from the file reaches a path."""
+    File names are fixed or built from an index; nothing read from the file reaches a path. From the shell:
+    ``python -m solver.output.heart_fields RESULT.h5 OUT_DIR``."""
     import pyvista as pv
 
     d = read_heart_fields(result_h5)
@@ -264,4 +265,20 @@ def export_vtk(result_h5: str | os.PathLike, out_dir: str | os.PathLike) -> dict
     return paths
 
 
-__all__ = ["export_vtk", "heart_fields_writer", "read_heart_fields", "wss_summary_Pa"]
+def main(argv: list[str] | None = None) -> int:
+    """``python -m solver.output.heart_fields RESULT.h5 OUT_DIR``: the VTK files of :func:`export_vtk`."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description="Export a left-heart result's fields as VTK files for ParaView.")
+    ap.add_argument("result_h5")
+    ap.add_argument("out_dir")
+    a = ap.parse_args(argv)
+    for name, path in export_vtk(a.result_h5, a.out_dir).items():
+        print(f"{name}: {path}")
+    return 0
+
+
+__all__ = ["export_vtk", "heart_fields_writer", "main", "read_heart_fields", "wss_summary_Pa"]
+
+if __name__ == "__main__":
+    raise SystemExit(main())
