@@ -16,8 +16,9 @@ Set-up (SI units, the frame and parts of :func:`solver.geometry.left_heart.left_
     EP         :class:`~solver.electrophysiology.heart.HeartEP` (Bachmann at 0, His after the AV delay),
                sub-cycled at its own step inside each fluid step; its LV tension per tet drives the solid
     rigid      direct-forcing MLS bodies (:class:`~solver.ib.RigidBody`): the base membrane between the
-               orifices, the aorta (root, arch, descending), the LA wall, the four vein tubes; the base
-               and the aorta, which hold the systolic pressures, meshed at half the cell
+               orifices, the aorta (root, arch, descending), the LA wall, the four vein tubes; the base,
+               which holds the LV's systolic pressure, meshed at half the cell; the fluid behind the
+               walls held (heart_walls), in the aorta's channel between wall and shell damped
     valves     reduced-order leaflets (:mod:`solver.coupling.heart_valves`): two mitral leaflets and the
                three aortic cusps, each with one opening coordinate driven by the 3D loads; the aortic
                cusps carry the paper's frozen calcified band of the Case's blocked fraction, the hinges
@@ -106,6 +107,10 @@ class HeartSceneParameters:
     #: aorta) meshed at this fraction of ``spacing_mm`` (markers at face centroids; direct forcing with
     #: markers a cell apart leaks: at 2.5 mm the base let 57 mL/s of the LV's out in systole, 5 at 0.5)
     pressure_wall_mesh_ratio: float = 0.5
+    #: the aorta's own ratio (None: ``pressure_wall_mesh_ratio``). With its channel damped the aorta lost
+    #: 14.5 mL/s over 20 ms of systole at 1 and 15 at 0.5 (four times the markers, the step 1.5-1.9x
+    #: dearer, bench_fsei): so the cell's mesh
+    aorta_mesh_ratio: float | None = 1.0
     geometry: LeftHeartParameters = field(default_factory=LeftHeartParameters)
 
     def __post_init__(self) -> None:
@@ -114,10 +119,10 @@ class HeartSceneParameters:
         if not (isinstance(self.seal_points_per_edge, int) and 0 <= self.seal_points_per_edge <= 8):
             raise InputError("seal_points_per_edge must be an integer in [0, 8].",
                              field="seal_points_per_edge")
-        if not (isinstance(self.pressure_wall_mesh_ratio, (int, float))
-                and 0.25 <= self.pressure_wall_mesh_ratio <= 1.0):
-            raise InputError("pressure_wall_mesh_ratio must be between 0.25 and 1.",
-                             field="pressure_wall_mesh_ratio")
+        for name in ("pressure_wall_mesh_ratio", "aorta_mesh_ratio"):
+            r = getattr(self, name)
+            if r is not None and not (isinstance(r, (int, float)) and 0.25 <= r <= 1.0):
+                raise InputError(f"{name} must be between 0.25 and 1.", field=name)
         if not (math.isfinite(self.pericardium_kPa_per_mm) and 0.0 <= self.pericardium_kPa_per_mm <= 100.0):
             raise InputError("pericardium_kPa_per_mm must be between 0 and 100.",
                              field="pericardium_kPa_per_mm")
@@ -281,11 +286,18 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
     # ---- rigid walls and valves (direct forcing), the fluid held behind them -----------------------
     walls_heart = heart if p.wall_mesh_mm is None else left_heart(p.geometry, spacing_mm=p.wall_mesh_mm)
     la = walls_heart.la_endocardium
-    r = p.pressure_wall_mesh_ratio
-    fine = walls_heart if r == 1.0 else left_heart(p.geometry, spacing_mm=r * p.spacing_mm)
-    base_mesh = _base_faces(fine)
+    meshes: dict[float, LeftHeart] = {1.0: walls_heart}
+
+    def walls_at(ratio: float) -> LeftHeart:
+        if ratio not in meshes:
+            meshes[ratio] = left_heart(p.geometry, spacing_mm=ratio * p.spacing_mm)
+        return meshes[ratio]
+
+    base_mesh = _base_faces(walls_at(p.pressure_wall_mesh_ratio))
+    ao_ratio = p.pressure_wall_mesh_ratio if p.aorta_mesh_ratio is None else p.aorta_mesh_ratio
+    aorta_mesh = walls_at(ao_ratio).aorta
     tubes = vein_tubes(walls_heart, p.vein_tube_mm)
-    rigid = [RigidBody(base_mesh), RigidBody(la), RigidBody(fine.aorta)]
+    rigid = [RigidBody(base_mesh), RigidBody(la), RigidBody(aorta_mesh)]
     rigid += [RigidBody(t) for t in tubes]
     lumens = {"la": region_mask(box, la.nodes, la.faces),
               "aorta": region_mask(box, heart.aorta.nodes, heart.aorta.faces),
@@ -323,7 +335,7 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
 
     fluid.add_forcing(shell)  # before the direct forcing, which then sees u* = 0 in the shell
     if p.channel_damping > 0.0:  # the aorta's channel between its wall and the shell, damped
-        channel = shell_mask(box, [(fine.aorta.nodes, fine.aorta.faces)], free, solid.nodes0_m, inner=0.0,
+        channel = shell_mask(box, [(aorta_mesh.nodes, aorta_mesh.faces)], free, solid.nodes0_m, inner=0.0,
                              outer=p.shell_inner_cells)
         fluid.add_forcing(WallShell(box, channel | shell.cells, fraction=p.channel_damping, exclude=shell))
     valves = HeartValves(heart, case, box, RHO_BLOOD)

@@ -41,7 +41,8 @@ plug's):
 - the channel between the aorta's wall and the shell damped (this class with ``fraction`` 0.5,
   ``exclude`` the held shell; ``channel_damping``): over 20 ms 15 mL/s lost against 36 undamped,
   stable; held (``fraction`` 1) the leak fell to 2 mL/s but the flow blew up within 18 ms, as with
-  ``inner = 0``.
+  ``inner = 0``. Damped, the aorta meshed at the cell leaks as little (14.5 mL/s over 20 ms) as at half
+  the cell (15), so only the base is meshed finer.
 """
 
 from __future__ import annotations
