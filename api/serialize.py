@@ -28,7 +28,11 @@ def utc_or_none(d: dt.datetime | None) -> dt.datetime | None:
 
 
 #: Result images beyond the base ones: artifact (``worker.results_store``) -> (link name, route).
-IMAGE_LINKS = {"leaflet_wss": ("wss_leaflets_png", "leaflet_wss.png")}
+IMAGE_LINKS = {"leaflet_wss": ("wss_leaflets_png", "leaflet_wss.png"),
+               "aorta_wss": ("wss_aorta_png", "aorta_wss.png"),
+               "plane_velocity": ("symmetry_plane_velocity_png", "plane_velocity.png"),
+               "plane_pressure": ("symmetry_plane_pressure_png", "plane_pressure.png"),
+               "potential": ("transmembrane_potential_png", "potential.png")}
 
 
 def links(sim_id: str, fidelity: str | None = None) -> dict[str, str]:

@@ -110,6 +110,7 @@ register(FidelityLevel(
 OUTPUTS_3D_HEART = frozenset({
     "wiggers", "pv_loop", "tpd", "jet_velocity", "ava", "geometric_ava", "pressures", "volumes",
     "stroke_volume", "ejection_fraction", "cardiac_output", "kinetic_energy",
+    "wss_leaflets", "wss_aorta", "velocity_field", "transmembrane_potential",
 })
 
 #: Registered but not offered to jobs (``available=False``) until a validation run has measured their cost and

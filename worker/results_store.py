@@ -23,11 +23,17 @@ ARTIFACTS = {
     "wiggers": "wiggers.png",
     "pv_loop": "pv-loop.png",
     "leaflet_wss": "leaflet_wss.png",
+    "aorta_wss": "aorta_wss.png",
+    "plane_velocity": "plane_velocity.png",
+    "plane_pressure": "plane_pressure.png",
+    "potential": "potential.png",
 }
 #: What every result has (0D levels have exactly these; the 3D levels' driver beat gives the plots).
 BASE_ARTIFACTS = ("wiggers", "pv_loop", "hdf5")
 #: Artifacts a level has when it produces an output (``solver.fidelity`` output name -> artifacts).
-OUTPUT_ARTIFACTS = {"wss_leaflets": ("leaflet_wss",)}
+OUTPUT_ARTIFACTS = {"wss_leaflets": ("leaflet_wss",), "wss_aorta": ("aorta_wss",),
+                    "velocity_field": ("plane_velocity", "plane_pressure"),
+                    "transmembrane_potential": ("potential",)}
 #: Suffix of the file that records why an artifact could not be made (``<file>.error``).
 ERROR_SUFFIX = ".error"
 _HEX64 = re.compile(r"^[0-9a-f]{64}$")

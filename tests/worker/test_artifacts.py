@@ -19,9 +19,15 @@ def test_artifacts_per_level():
     # 0D levels keep exactly the three files they always had
     for name in ("0d", "0d-reference", None, "no-such-level"):
         assert set(results_store.artifacts_for(name)) == {"hdf5", "wiggers", "pv_loop"}
-    # 3D valve levels (wss_leaflets output) add the leaflet WSS map
+    # 3D valve levels (wss_leaflets, wss_aorta outputs) add the leaflet and aortic WSS maps
     for name in ("3d-valve-coarse", "3d-valve-medium"):
-        assert set(results_store.artifacts_for(name)) == {"hdf5", "wiggers", "pv_loop", "leaflet_wss"}
+        assert set(results_store.artifacts_for(name)) == {"hdf5", "wiggers", "pv_loop", "leaflet_wss",
+                                                          "aorta_wss"}
+    # the left heart also its symmetry plane (velocity_field) and potential (transmembrane_potential)
+    for name in ("3d-coarse", "3d-medium"):
+        assert set(results_store.artifacts_for(name)) == {"hdf5", "wiggers", "pv_loop", "leaflet_wss",
+                                                          "aorta_wss", "plane_velocity", "plane_pressure",
+                                                          "potential"}
     assert results_store.ARTIFACTS["leaflet_wss"] == "leaflet_wss.png"
 
 
@@ -44,14 +50,14 @@ def test_failed_render_keeps_the_solved_result_and_says_why(tmp_path):
     assert not results_store.complete(settings.results_dir, h, "3d-valve-coarse")
 
     errors = execute.render_images(settings, h, "3d-valve-coarse")
-    assert set(errors) == {"leaflet_wss"}
+    assert set(errors) == {"leaflet_wss", "aorta_wss"}
     why = results_store.recorded_error(settings.results_dir, h, "leaflet_wss")
     assert why == errors["leaflet_wss"] and "leaflet_wss.png image could not be rendered" in why
     assert not results_store.artifact_path(settings.results_dir, h, "leaflet_wss").exists()
     # nothing half-written is left in the result folder
     folder = results_store.result_dir(settings.results_dir, h)
     assert sorted(p.name for p in folder.iterdir()) == [
-        "leaflet_wss.png.error", "pv-loop.png", "result.h5", "wiggers.png"]
+        "aorta_wss.png.error", "leaflet_wss.png.error", "pv-loop.png", "result.h5", "wiggers.png"]
     # the solved result is whole: the summary reads back with the model's metrics
     summary = read_result(results_store.artifact_path(settings.results_dir, h, "hdf5"))["summary"]
     assert summary["metrics"]["jet_velocity_peak_m_per_s"] == pytest.approx(
