@@ -12,7 +12,7 @@ Set-up (SI units, the frame and parts of :func:`solver.geometry.left_heart.left_
                own (density ratio ~1), hence no added-mass instability and no coupling iterations (the
                partitioned scheme of :mod:`solver.coupling.myocardium` needed ~5 per step); the base ring
                is clamped (the valve plane does not move), and so is the apical cap (``apex_clamp_mm``);
-               the endocardium is a sealed surface (forces spread at 2 x 2 points per triangle)
+               the endocardium is a sealed surface (forces spread at the triangles' centroids)
     EP         :class:`~solver.electrophysiology.heart.HeartEP` (Bachmann at 0, His after the AV delay),
                sub-cycled at its own step inside each fluid step; its LV tension per tet drives the solid
     rigid      direct-forcing MLS bodies (:class:`~solver.ib.RigidBody`): the base membrane between the
@@ -88,8 +88,10 @@ class HeartSceneParameters:
     pericardium_reach: float = 0.6
     ib_iterations: int = 4
     #: the endocardium's forces spread at (and its nodes moved with) k x k points per surface triangle
-    #: (ImmersedSolid's sealed surface; 0: at the nodes only, which let the LV leak under pressure)
-    seal_points_per_edge: int = 2
+    #: (ImmersedSolid's sealed surface; 0: at the nodes only). In systole at 2.5 mm (10 ms from the
+    #: normal run's state at 0.30 s) the endocardium swept the cavity at 206 mL/s while the blood crossed
+    #: it at 74 (k = 0), 117 against 76 (k = 1), 130 against 79 (k = 2)
+    seal_points_per_edge: int = 1
     #: the held shell behind the rigid walls, from/to this many cells off the wall (heart_walls)
     shell_inner_cells: float = 1.0
     shell_outer_cells: float = 3.0

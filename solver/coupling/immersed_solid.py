@@ -35,7 +35,10 @@ and those nodes move with the adjoint average ``U_i = sum_q N_i(q) w_q I[u](X_q)
 keeps ``sum F.U`` equal on both sides, so the coupling does not make energy). The same window with
 k = 2 (15 764 points): the wall sweeps at 249 mL/s against 163 (k = 4: 252 against 163; sealing the
 epicardium and base too: no further change); the blood's own flow (LV pressure, valve flux) is the
-same to 0.1 %; the step's cost the same within the machine's noise.
+same to 0.1 %. With the base sealed as well (the scene as it is now), over 10 ms from the same
+state: 206 against 74 mL/s unsealed, 117 against 76 at k = 1 (the centroids, 3 941 points), 130
+against 79 at k = 2. So points denser than the nodes do not close the rest of the gap: what is left
+is not the spacing of the points.
 
 Stability. The force is explicit in X, so the step is limited by the solid's stiffness acting on the
 mass of the fluid it is spread onto. The solid's element bounds (:mod:`solver.structure.solid_kernels`)
