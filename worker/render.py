@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from typing import Any
 
 from api.settings import Settings
 from worker import runtime
@@ -227,12 +228,7 @@ def render_plane_velocity(result_h5: str | os.PathLike, png: str | os.PathLike,
         pts.point_data["u_plane"] = inplane[keep]
         arrows = pts.glyph(orient="u_plane", scale="u_plane", factor=3.0 * 1e3 * p["spacing_m"] / fast)
         pl.add_mesh(arrows, color="black", show_scalar_bar=False)
-    pl.add_text(f"velocity on the symmetry plane at peak systole, t = {p['time_s']:.3f} s", font_size=9,
-                color="black")
-    pl.camera_position = cam
-    pl.enable_parallel_projection()  # type: ignore[call-arg]
-    pl.camera.parallel_scale = scale
-    return _save(pl, png)
+    return _finish_plane(pl, "velocity", p["time_s"], cam, scale, png)
 
 
 def render_plane_pressure(result_h5: str | os.PathLike, png: str | os.PathLike,
@@ -259,10 +255,15 @@ def render_plane_pressure(result_h5: str | os.PathLike, png: str | os.PathLike,
     pl = _plotter(window_size)
     pl.add_mesh(grid, scalars="p (mmHg)", cmap="coolwarm", clim=(lo, hi), nan_color="lightgrey",
                 scalar_bar_args=_bar("p (mmHg)", max(abs(lo), abs(hi))))
-    pl.add_text(f"pressure on the symmetry plane at peak systole, t = {p['time_s']:.3f} s", font_size=9,
+    return _finish_plane(pl, "pressure", p["time_s"], cam, scale, png)
+
+
+def _finish_plane(pl: Any, what: str, time_s: float, cam: Any, scale: float, png: str | os.PathLike) -> str:
+    """Title, the plane's fixed parallel view, and the PNG (the two symmetry-plane pictures)."""
+    pl.add_text(f"{what} on the symmetry plane at peak systole, t = {time_s:.3f} s", font_size=9,
                 color="black")
     pl.camera_position = cam
-    pl.enable_parallel_projection()  # type: ignore[call-arg]
+    pl.enable_parallel_projection()
     pl.camera.parallel_scale = scale
     return _save(pl, png)
 
