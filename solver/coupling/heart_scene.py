@@ -50,6 +50,7 @@ from solver.coupling.heart_valves import HeartValves
 from solver.coupling.heart_walls import WallShell, open_end, shell_mask
 from solver.coupling.immersed_solid import ImmersedSolid
 from solver.electrophysiology.heart import HeartEP, HeartEPParameters
+from solver.electrophysiology.tension import NashPanfilovParams
 from solver.errors import InputError
 from solver.fluid import FluidParameters, FluidSolver, TimeStepping
 from solver.geometry.left_heart import LeftHeart, LeftHeartParameters, left_heart
@@ -86,6 +87,10 @@ class HeartSceneParameters:
     #: normal displacement), falling linearly to zero at ``pericardium_reach`` of the way to the base
     pericardium_kPa_per_mm: float = 1.0
     pericardium_reach: float = 0.6
+    #: isotropic springs to rest on every node from the apical clamp up to this height above the
+    #: epicardial apex, ``apex_tether_N_per_m`` per node at the clamp falling linearly to 0 (0: none)
+    apex_tether_mm: float = 0.0
+    apex_tether_N_per_m: float = 100.0
     ib_iterations: int = 4
     #: the endocardium's forces spread at (and its nodes moved with) k x k points per surface triangle
     #: (ImmersedSolid's sealed surface; 0: at the nodes only). In systole at 2.5 mm (10 ms from the
@@ -100,6 +105,10 @@ class HeartSceneParameters:
     #: the aorta lost 49 of the 65 mL/s it took in to the bath free, 24 damped at 0.5 (heart_walls)
     channel_damping: float = 0.5
     bulk_modulus_kPa: float = 1000.0
+    #: the LV's Nash-Panfilov amplitude k_Ta (Nash & Panfilov 2004: 47.9 kPa). The paper does not give
+    #: its value. At 47.9 the LV's pressure stopped at 71-78 mmHg whatever the valve; 1.5 times the
+    #: tension took it from 73 to 106 mmHg within 5 ms in systole (2.5 mm, normal, from 0.30 s)
+    lv_k_ta_kPa: float = 76.6
     venous_pressure_mmHg: float = 8.0
     vein_tube_mm: float = 12.0
     threads: int = 0
@@ -128,12 +137,16 @@ class HeartSceneParameters:
         if not (math.isfinite(self.pericardium_kPa_per_mm) and 0.0 <= self.pericardium_kPa_per_mm <= 100.0):
             raise InputError("pericardium_kPa_per_mm must be between 0 and 100.",
                              field="pericardium_kPa_per_mm")
+        if not (math.isfinite(self.apex_tether_mm) and 0.0 <= self.apex_tether_mm <= 60.0):
+            raise InputError("apex_tether_mm must be between 0 and 60.", field="apex_tether_mm")
+        if not (math.isfinite(self.apex_tether_N_per_m) and 0.0 <= self.apex_tether_N_per_m <= 1e4):
+            raise InputError("apex_tether_N_per_m must be between 0 and 1e4.", field="apex_tether_N_per_m")
         if not (math.isfinite(self.pericardium_reach) and 0.0 < self.pericardium_reach <= 1.0):
             raise InputError("pericardium_reach must be in (0, 1].", field="pericardium_reach")
         if not (isinstance(self.channel_damping, (int, float)) and 0.0 <= self.channel_damping <= 1.0):
             raise InputError("channel_damping must be between 0 and 1.", field="channel_damping")
         for name in ("viscosity_m2_per_s", "cfl", "dt_scale", "bulk_modulus_kPa", "venous_pressure_mmHg",
-                     "vein_tube_mm"):
+                     "vein_tube_mm", "lv_k_ta_kPa"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise InputError(f"{name} must be a positive number.", field=name)
@@ -280,6 +293,10 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
     if p.pericardium_kPa_per_mm > 0.0:
         k, normals = _pericardium(heart, solid, p.pericardium_kPa_per_mm, p.pericardium_reach)
         immersed.set_tether(k, normals)
+    if p.apex_tether_mm > p.apex_clamp_mm:
+        z = myo.points[:, 2] - heart.params.lv_apex_z_mm
+        ramp = np.clip((p.apex_tether_mm - z) / (p.apex_tether_mm - p.apex_clamp_mm), 0.0, 1.0)
+        immersed.add_tether(np.where(solid.clamped, 0.0, p.apex_tether_N_per_m * ramp))
     dt_solid = p.dt_scale * immersed.time_step_estimate()
     stepping = TimeStepping(viscous="explicit", cfl=p.cfl, advection=p.advection, dt_max_s=dt_solid)
     fluid = FluidSolver(box, FluidParameters(kinematic_viscosity_m2_per_s=p.viscosity_m2_per_s,
@@ -346,7 +363,8 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
     ib.attach(fluid, scheme="predictor")
 
     # ---- EP -----------------------------------------------------------------------------------------
-    ep = HeartEP(heart, HeartEPParameters(heart_rate_bpm=case.heart_rate_bpm))
+    ep = HeartEP(heart, HeartEPParameters(heart_rate_bpm=case.heart_rate_bpm,
+                                          lv_tension=NashPanfilovParams(k_Ta_kPa=p.lv_k_ta_kPa)))
 
     sensors = _sensors(heart, box, lumens, shell, dt_solid, period)
     return HeartScene(case=case, params=p, heart=heart, box=box, fluid=fluid, solid=solid,

@@ -187,28 +187,47 @@ class ImmersedSolid(PeskinHooks):
         elif tension is not None:
             self.set_tension(tension)
         self._seal(sealed_faces, seal_points_per_edge)
+        self._tidx = np.zeros(0, dtype=np.int64)
         self._tk = np.zeros(0)
         self._tn = np.zeros((0, 3))
         self._td = np.zeros(0)
+        self._tk_all = np.zeros(solid.n_nodes)
 
     # ---- tether -------------------------------------------------------------------------------
-    def set_tether(self, stiffness_N_per_m: np.ndarray, normals: np.ndarray) -> None:
-        """Normal springs to the rest positions (a pericardium, as spatially varying Robin conditions
-        on the epicardium): ``F_i = -k_i ((X_i - X0_i) . n_i) n_i`` at every node, ``k`` (N,) in N/m
-        (0 where free), ``n`` (N, 3) unit rest normals. Their stiffness is part of the step limit
+    def set_tether(self, stiffness_N_per_m: np.ndarray, normals: np.ndarray | None = None) -> None:
+        """Springs to the rest positions, replacing any set before: with ``normals`` (N, 3) (unit rest
+        normals) normal springs ``F_i = -k_i ((X_i - X0_i) . n_i) n_i`` (a pericardium, as spatially
+        varying Robin conditions on the epicardium); without, isotropic ``F_i = -k_i (X_i - X0_i)``.
+        ``k`` (N,) in N/m, 0 where free. Their stiffness is part of the step limit
         (:meth:`stiffness_bound`)."""
+        self._tidx = np.zeros(0, dtype=np.int64)
+        self._tk = np.zeros(0)
+        self._tn = np.zeros((0, 3))
+        self._tk_all = np.zeros(self.solid.n_nodes)
+        self.add_tether(stiffness_N_per_m, normals)
+
+    def add_tether(self, stiffness_N_per_m: np.ndarray, normals: np.ndarray | None = None) -> None:
+        """:meth:`set_tether`'s springs added to those already set (a node may have several)."""
+        n_nodes = self.solid.n_nodes
         k = np.asarray(stiffness_N_per_m, dtype=float)
-        n = np.asarray(normals, dtype=float)
-        if k.shape != (self.solid.n_nodes,) or not (np.isfinite(k).all() and (k >= 0.0).all()):
+        if k.shape != (n_nodes,) or not (np.isfinite(k).all() and (k >= 0.0).all()):
             raise InputError("The tether stiffness must be one finite value >= 0 per node.", field="tether")
-        if n.shape != (self.solid.n_nodes, 3) or not np.isfinite(n).all():
-            raise InputError("The tether normals must be (N, 3) and finite.", field="tether")
         on = np.flatnonzero(k > 0.0)
-        self._tidx = on
-        self._tk = k[on].copy()
-        self._tn = n[on] / np.linalg.norm(n[on], axis=1)[:, None]
-        self._td = np.zeros(len(on))
-        self._tk_all = k.copy()
+        if normals is None:  # isotropic: three normal springs along the axes
+            idx = np.repeat(on, 3)
+            dirs = np.tile(np.eye(3), (len(on), 1))
+        else:
+            n = np.asarray(normals, dtype=float)
+            if n.shape != (n_nodes, 3) or not np.isfinite(n).all():
+                raise InputError("The tether normals must be (N, 3) and finite.", field="tether")
+            idx = on
+            dirs = n[on] / np.linalg.norm(n[on], axis=1)[:, None]
+        self._tidx = np.concatenate([self._tidx, idx])
+        self._tk = np.concatenate([self._tk, k[idx]])
+        self._tn = np.concatenate([self._tn, dirs])
+        self._td = np.zeros(len(self._tidx))
+        self._tf = np.zeros((len(self._tidx), 3))
+        self._tk_all = self._tk_all + k  # per component at most k_i from each set
 
     def _tether_forces(self, x: np.ndarray, F: np.ndarray) -> float:
         """Adds the tether's forces at ``x`` to ``F``; returns its energy (J)."""
@@ -217,7 +236,8 @@ class ImmersedSolid(PeskinHooks):
         i = self._tidx
         d = self._td
         np.einsum("ij,ij->i", x[i] - self.solid.nodes0_m[i], self._tn, out=d)
-        F[i] -= (self._tk * d)[:, None] * self._tn
+        np.multiply((self._tk * d)[:, None], self._tn, out=self._tf)
+        np.subtract.at(F, i, self._tf)
         return 0.5 * float(np.dot(self._tk, d * d))
 
     # ---- sealed surface -----------------------------------------------------------------------
