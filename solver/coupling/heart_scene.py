@@ -80,7 +80,8 @@ class HeartSceneParameters:
     #: the diastolic mitral jet carried the apex 10 mm and the run diverged at the onset of systole;
     #: clamped 4 mm without the pericardium, tets just above the clamp inverted in the second filling at
     #: 0.80 s; unclamped from a systolic state, with the pericardium, the apex's nodes went non-finite
-    #: within 10 ms)
+    #: within 10 ms; clamped 10 mm with the apical tether to 25 mm, tets at the clamp's edge inverted in
+    #: early systole, 0.268 s)
     apex_clamp_mm: float = 4.0
     #: the pericardium: normal springs on the epicardium to its rest position (Strocchi et al. 2020,
     #: J Biomech 101:109645, spatially varying Robin conditions), this stiff at the apex (kPa per mm of
@@ -88,7 +89,8 @@ class HeartSceneParameters:
     pericardium_kPa_per_mm: float = 1.0
     pericardium_reach: float = 0.6
     #: isotropic springs to rest on every node from the apical clamp up to this height above the
-    #: epicardial apex, ``apex_tether_N_per_m`` per node at the clamp falling linearly to 0 (0: none)
+    #: epicardial apex, ``apex_tether_N_per_m`` per node at the clamp falling linearly to 0 (0: none;
+    #: 15 mm at 200 N/m above the 4 mm clamp: tets inverted in early systole, 0.265 s, so it is off)
     apex_tether_mm: float = 0.0
     apex_tether_N_per_m: float = 100.0
     ib_iterations: int = 4
