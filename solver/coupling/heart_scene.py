@@ -106,12 +106,18 @@ class HeartSceneParameters:
     #: the shell (holding it, 1, is unstable next to the direct forcing; 0: free). At 2.5 mm in systole
     #: the aorta lost 49 of the 65 mL/s it took in to the bath free, 24 damped at 0.5 (heart_walls)
     channel_damping: float = 0.5
-    bulk_modulus_kPa: float = 1000.0
+    #: the tissue's bulk modulus (its explicit limit is not in the step bound: the fluid carries the
+    #: dilatation). At 1000 kPa the apical wall's tets, compressed under the refilling jet, oscillated
+    #: node by node and inverted at 0.817 s (0.803 s with a quarter of the veins' resistance); at 200
+    #: the normal run went through its whole first beat (2.5 mm, from rest)
+    bulk_modulus_kPa: float = 200.0
     #: the LV's Nash-Panfilov amplitude k_Ta (Nash & Panfilov 2004: 47.9 kPa). The paper does not give
     #: its value. At 47.9 the LV's pressure stopped at 71-78 mmHg whatever the valve; 1.5 times the
     #: tension took it from 73 to 106 mmHg within 5 ms in systole (2.5 mm, normal, from 0.30 s)
     lv_k_ta_kPa: float = 76.6
     venous_pressure_mmHg: float = 8.0
+    #: the pulmonary veins' resistance as a multiple of the 0D model's
+    vein_resistance_scale: float = 1.0
     vein_tube_mm: float = 12.0
     threads: int = 0
     #: mesh spacing of the rigid walls (markers at their face centroids); None: ``spacing_mm``
@@ -148,7 +154,7 @@ class HeartSceneParameters:
         if not (isinstance(self.channel_damping, (int, float)) and 0.0 <= self.channel_damping <= 1.0):
             raise InputError("channel_damping must be between 0 and 1.", field="channel_damping")
         for name in ("viscosity_m2_per_s", "cfl", "dt_scale", "bulk_modulus_kPa", "venous_pressure_mmHg",
-                     "vein_tube_mm", "lv_k_ta_kPa"):
+                     "vein_tube_mm", "lv_k_ta_kPa", "vein_resistance_scale"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise InputError(f"{name} must be a positive number.", field=name)
@@ -346,7 +352,8 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
     ao_plug = PressurePlug(box, ao["centre_m"], ao["axis"], ao["radius_m"], ao["length_m"], RHO_BLOOD)
     outlet = OutletEnd(ao_plug, wk)
     outlet.attach(fluid)
-    r_vein = 4.0 * circ.pulmonary_venous_resistance_mmHg_s_per_mL * MMHG * 1e6  # four in parallel
+    # four veins in parallel, each four times the 0D model's pulmonary venous resistance
+    r_vein = 4.0 * p.vein_resistance_scale * circ.pulmonary_venous_resistance_mmHg_s_per_mL * MMHG * 1e6
     inlets: list[InletEnd] = []
     for s in specs["veins"]:
         end = InletEnd(PressurePlug(box, s["centre_m"], s["axis"], s["radius_m"], s["length_m"], RHO_BLOOD),
