@@ -143,7 +143,9 @@ def _validated(series: dict[str, np.ndarray], period_s: float, discard_beats: in
     if n < 2 or not np.all(np.diff(t) > 0):
         bad = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1 if n >= 2 else 0
         raise InputError(f"t_s must be strictly increasing (fails at sample {bad})", field="t_s")
-    beats = int(math.floor((t[-1] - t[0]) / period_s + 1e-9))
+    # each sample may close a step (a run from rest records t = dt .. N T): a beat short of the record
+    # by at most its first sample spacing counts as whole (it ends at the last sample)
+    beats = int(math.floor((t[-1] - t[0] + (t[1] - t[0])) / period_s + 1e-9))
     if beats - discard_beats < 1:
         raise InputError(
             f"the record spans {beats} whole beat(s) of {period_s:g} s and the first {discard_beats} "
@@ -430,8 +432,8 @@ def beat_metrics(series: dict[str, np.ndarray], period_s: float, discard_beats: 
     per_beat = []
     cut_any = False
     for k in range(discard, beats):
-        m, cut = _one_beat(t, x, t0 + k * period_s, t0 + (k + 1) * period_s, k, density_kg_per_m3,
-                           lvot_cm2)
+        m, cut = _one_beat(t, x, t0 + k * period_s, min(t0 + (k + 1) * period_s, float(t[-1])), k,
+                           density_kg_per_m3, lvot_cm2)
         per_beat.append(m)
         cut_any |= cut
     keys = [k for k in per_beat[0] if all(k in m for m in per_beat)]

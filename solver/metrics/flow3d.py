@@ -109,7 +109,10 @@ def phase_average(t: np.ndarray, x: np.ndarray, period: float, n_phase: int = 20
     Returns ``(phase, mean, std)``; ``std`` is the beat-to-beat standard deviation, the spread a
     phase-averaged result carries.
     """
-    beats = int(math.floor((t[-1] - t[0]) / period + 1e-9))
+    # a beat short of the record by at most its first sample spacing counts as whole (a run from rest
+    # records the ends of its steps, t = dt .. N T); np.interp holds the last sample there
+    span = t[-1] - t[0] + (t[1] - t[0] if len(t) > 1 else 0.0)
+    beats = int(math.floor(span / period + 1e-9))
     if beats - discard_beats < 1:
         raise ValueError(f"need more than {discard_beats} whole beat(s), got {beats}")
     phase = np.arange(n_phase) / n_phase

@@ -333,3 +333,15 @@ def test_window_metrics_of_a_record_cut_before_its_first_beat_ends():
     assert out["grades"] and out["window_s"][1] == pytest.approx(0.6 * T, abs=2e-3)
     with pytest.raises(InputError, match="end_s"):
         window_metrics(cut, 2.0 * T)
+
+
+def test_a_record_of_step_ends_from_rest_spans_its_beats():
+    """A run from rest records the end of each step (t = dt .. N T, no sample at 0): N whole beats, the
+    last one ending at the last sample, with the same metrics as the record that has the sample at 0."""
+    full = _record(beats=2, uniform=True)
+    steps = {k: np.asarray(v)[1:] for k, v in full.items()}
+    a = beat_metrics(full, T, discard_beats=1, lvot_area_m2=A_LVOT)
+    b = beat_metrics(steps, T, discard_beats=1, lvot_area_m2=A_LVOT)
+    assert a["beats_recorded"] == b["beats_recorded"] == 2 and b["beats_used"] == 1
+    for k in ("stroke_volume_mL", "end_diastolic_volume_mL", "jet_velocity_peak_m_per_s"):
+        assert b["metrics"][k] == pytest.approx(a["metrics"][k], rel=5e-3), k
