@@ -121,6 +121,21 @@ def _scatter(src, idx, c, out):  # pragma: no cover - numba
                 out[i, d] += c[q, j] * src[q, d]
 
 
+@njit(cache=True)
+def _tether(x, x0, idx, k, n, F):  # pragma: no cover - numba
+    """``F[i] -= k ((x_i - x0_i) . n) n`` for every spring (node ``idx``, stiffness ``k``, unit ``n``);
+    returns the springs' energy (J)."""
+    energy = 0.0
+    for e in range(idx.shape[0]):
+        i = idx[e]
+        d = (x[i, 0] - x0[i, 0]) * n[e, 0] + (x[i, 1] - x0[i, 1]) * n[e, 1] + (x[i, 2] - x0[i, 2]) * n[e, 2]
+        f = k[e] * d
+        for c in range(3):
+            F[i, c] -= f * n[e, c]
+        energy += 0.5 * f * d
+    return energy
+
+
 def sub_triangle_points(k: int) -> np.ndarray:
     """Barycentric coordinates (k^2, 3) of the centroids of the k^2 sub-triangles of a triangle split
     k times along each edge: equal weights 1/k^2 integrate linear functions exactly."""
@@ -187,11 +202,7 @@ class ImmersedSolid(PeskinHooks):
         elif tension is not None:
             self.set_tension(tension)
         self._seal(sealed_faces, seal_points_per_edge)
-        self._tidx = np.zeros(0, dtype=np.int64)
-        self._tk = np.zeros(0)
-        self._tn = np.zeros((0, 3))
-        self._td = np.zeros(0)
-        self._tk_all = np.zeros(solid.n_nodes)
+        self._clear_tether()
 
     # ---- tether -------------------------------------------------------------------------------
     def set_tether(self, stiffness_N_per_m: np.ndarray, normals: np.ndarray | None = None) -> None:
@@ -200,11 +211,14 @@ class ImmersedSolid(PeskinHooks):
         varying Robin conditions on the epicardium); without, isotropic ``F_i = -k_i (X_i - X0_i)``.
         ``k`` (N,) in N/m, 0 where free. Their stiffness is part of the step limit
         (:meth:`stiffness_bound`)."""
+        self._clear_tether()
+        self.add_tether(stiffness_N_per_m, normals)
+
+    def _clear_tether(self) -> None:
         self._tidx = np.zeros(0, dtype=np.int64)
         self._tk = np.zeros(0)
         self._tn = np.zeros((0, 3))
         self._tk_all = np.zeros(self.solid.n_nodes)
-        self.add_tether(stiffness_N_per_m, normals)
 
     def add_tether(self, stiffness_N_per_m: np.ndarray, normals: np.ndarray | None = None) -> None:
         """:meth:`set_tether`'s springs added to those already set (a node may have several)."""
@@ -225,20 +239,13 @@ class ImmersedSolid(PeskinHooks):
         self._tidx = np.concatenate([self._tidx, idx])
         self._tk = np.concatenate([self._tk, k[idx]])
         self._tn = np.concatenate([self._tn, dirs])
-        self._td = np.zeros(len(self._tidx))
-        self._tf = np.zeros((len(self._tidx), 3))
         self._tk_all = self._tk_all + k  # per component at most k_i from each set
 
     def _tether_forces(self, x: np.ndarray, F: np.ndarray) -> float:
         """Adds the tether's forces at ``x`` to ``F``; returns its energy (J)."""
         if not len(self._tk):
             return 0.0
-        i = self._tidx
-        d = self._td
-        np.einsum("ij,ij->i", x[i] - self.solid.nodes0_m[i], self._tn, out=d)
-        np.multiply((self._tk * d)[:, None], self._tn, out=self._tf)
-        np.subtract.at(F, i, self._tf)
-        return 0.5 * float(np.dot(self._tk, d * d))
+        return float(_tether(x, self.solid.nodes0_m, self._tidx, self._tk, self._tn, F))
 
     # ---- sealed surface -----------------------------------------------------------------------
     def _seal(self, faces: np.ndarray | None, k: int) -> None:
