@@ -19,6 +19,9 @@ is exact for a piecewise-linear record):
 - Systole is the forward-aortic-flow interval around the beat's peak aortic flow, from the
   zero crossing of q_AV before the peak to the first one after it (leakage blips of a closed
   valve elsewhere in the beat are not systole).
+- ``aortic_pressure_systolic_mmHg`` is the highest aortic pressure over systole (the ejection),
+  ``aortic_pressure_peak_mmHg`` over the whole beat: the two differ by the spike at cusp closure when
+  the closing cusps stop the back-flow in a rigid aorta (a water-hammer, 234 mmHg at 2.5 mm).
 - Pressures are probe values in mmHg plus ``reference_mmHg`` (the 3D pressure is defined up to
   a constant; the 0D level supplies it). Differences (TPD) do not carry the reference.
 - ``tpd_net_mean_mmHg`` / ``tpd_net_peak_mmHg``: the probe drop P_LV − P_Ao, time-weighted mean
@@ -238,7 +241,7 @@ def _one_beat(t: np.ndarray, x: np.ndarray, a: float, b: float, k: int, rho: flo
         "lv_pressure_min_mmHg": float(w[PLV].min()),
         "lv_end_diastolic_pressure_mmHg": float(w[PLV][int(np.argmax(w[VLV]))]),
         "aortic_pressure_peak_mmHg": float(w[PAO].max()),
-        "aortic_pressure_systolic_mmHg": float(w[PAO].max()),
+        "aortic_pressure_systolic_mmHg": float(s[PAO].max()),  # over the ejection
         "aortic_pressure_diastolic_mmHg": float(w[PAO].min()),
         "aortic_pressure_mean_mmHg": beat_mean(PAO),
         "la_pressure_mean_mmHg": beat_mean(PLA),

@@ -39,7 +39,7 @@ def _gauss(tau, centre, sigma):
 
 
 def _record(beats=4, seed=0, shift_s=0.0, a_wave=True, first_beat_differs=True, uniform=False,
-            e_mL_per_s=500.0, a_mL_per_s=300.0):
+            e_mL_per_s=500.0, a_mL_per_s=300.0, hammer_mmHg=0.0):
     rng = np.random.default_rng(seed)
     n = int(beats * T / 4e-4)
     dt = np.full(n, 1e-3) if uniform else rng.uniform(4e-4, 1.6e-3, n)
@@ -63,6 +63,7 @@ def _record(beats=4, seed=0, shift_s=0.0, a_wave=True, first_beat_differs=True, 
     u = np.mod(tau - 0.4, T)
     net = np.where(sys_, D * s, -50 * np.sin(np.pi * u / 0.5))
     p_lv = p_ao + net
+    p_ao = p_ao + hammer_mmHg * _gauss(tau, 0.41, 0.003)  # the closing cusps stop the back-flow
     p_la = 10 + 3 * np.sin(2 * np.pi * tau / T) + 2 * np.sin(4 * np.pi * tau / T) + extra
     e_amp = np.where(first, 2.0, 1.0) * e_mL_per_s * 1e-6
     q_mv = e_amp * _gauss(tau, 0.55, 0.035) + (a_mL_per_s * 1e-6 * _gauss(tau, 0.74, 0.03) if a_wave else 0.0)
@@ -125,6 +126,15 @@ def test_pressures_and_gradients_match_the_closed_forms(result):
     assert m["tpd_expanded_mean_mmHg"] == pytest.approx(RHO * (VJ**2 - v_lvot**2) / 4 / MMHG_PA, rel=1e-4)
     # the 5 m/s diastolic bump is not a jet
     assert m["jet_velocity_peak_m_per_s"] == pytest.approx(VJ, rel=1e-4)
+
+
+def test_a_water_hammer_at_closure_is_the_peak_not_the_systolic_pressure():
+    """The systolic aortic pressure is the highest over the ejection: a spike after the flow has
+    reversed (the cusps closing on the back-flow, in a rigid aorta) shows in the beat's peak only."""
+    m = beat_metrics(_record(hammer_mmHg=100.0), T, discard_beats=1, lvot_area_m2=A_LVOT)["metrics"]
+    assert m["aortic_pressure_systolic_mmHg"] == pytest.approx(120.0, abs=0.01)
+    peak_at = 95 + 25 * math.cos(2 * math.pi * 0.16 / T) + 100  # the spike's top at 0.41 s
+    assert m["aortic_pressure_peak_mmHg"] == pytest.approx(peak_at, abs=0.5)
 
 
 def test_orifice_areas_and_grades(result):
