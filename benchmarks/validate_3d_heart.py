@@ -2,12 +2,14 @@
 
 Runs each case at each level through :func:`solver.run.simulate` (two beats from rest, the first
 discarded; checkpointed, so an interrupted validation resumes), keeps each result's summary as JSON in
-``--results`` (default ``benchmarks/data/heart3d``), and writes ``docs/validation-3d.md`` from every
+``--results`` (default ``benchmarks/data/heart3d``) with its result file (``.h5``, not kept in git:
+``--pictures`` renders from it), and writes ``docs/validation-3d.md`` from every
 summary found there beside the paper's table (``solver/data/paper_table.json``) and the 0D level run
 now. Usage::
 
     PYTHONPATH=. .venv/bin/python benchmarks/validate_3d_heart.py --cases normal severe --levels 3d-coarse
     PYTHONPATH=. .venv/bin/python benchmarks/validate_3d_heart.py --render-only     # the page from the JSONs
+    PYTHONPATH=. .venv/bin/python benchmarks/validate_3d_heart.py --pictures        # and the pictures
 
 A whole case costs about 45 minutes at 2.5 mm on this machine's two cores (``docs/left-heart.md``).
 """
@@ -36,8 +38,11 @@ ROWS = (
     ("AVA by continuity (cm^2)", "ava_cm2", "aortic_valve_area_cm2", "{:.2f}"),
     ("geometric AVA (cm^2)", "ava_geometric_cm2", None, "{:.2f}"),
     ("peak LV pressure (mmHg)", "lv_pressure_peak_mmHg", "lv_pressure_peak_mmHg", "{:.0f}"),
-    ("peak aortic pressure (mmHg)", "aortic_pressure_systolic_mmHg", "aortic_pressure_peak_mmHg", "{:.0f}"),
+    ("peak aortic pressure over the ejection (mmHg)", "aortic_pressure_systolic_mmHg",
+     "aortic_pressure_peak_mmHg", "{:.0f}"),
     ("diastolic aortic pressure (mmHg)", "aortic_pressure_diastolic_mmHg", None, "{:.0f}"),
+    ("peak aortic pressure over the beat, closure spike included (mmHg)", "aortic_pressure_peak_mmHg", None,
+     "{:.0f}"),
     ("stroke volume (mL)", "stroke_volume_mL", None, "{:.0f}"),
     ("ejection fraction", "ejection_fraction", None, "{:.2f}"),
     ("aortic regurgitant fraction", "aortic_regurgitant_fraction", None, "{:.2f}"),
@@ -52,6 +57,7 @@ def _path(results: Path, level: str, case: str, suffix: str) -> Path:
 def run_one(level: str, case_label: str, results: Path) -> dict[str, Any]:
     """Simulate one case at one level (resuming from its checkpoint) and keep its summary."""
     from solver.case import Case
+    from solver.output.hdf5 import write_result
     from solver.output.provenance import provenance
     from solver.run import simulate
 
@@ -67,6 +73,7 @@ def run_one(level: str, case_label: str, results: Path) -> dict[str, Any]:
 
     res = simulate(Case(severity=case_label), level, progress=progress,
                    checkpoint_path=_path(results, level, case_label, ".ckpt.npz"))
+    write_result(res, _path(results, level, case_label, ".h5"))  # its fields, for --pictures
     summary = res.summary()
     summary["generated_at"] = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
     summary["machine"] = provenance(time.perf_counter() - t0)
@@ -107,6 +114,44 @@ def summary_from_checkpoint(path: Path, level: str, case_label: str, discard_bea
                             "resolution_mm": RESOLUTIONS_MM[level], "dt_mean_us": float(1e6 * dt_s.mean()),
                             "simulated_s": t_end},
             "generated_at": dt.datetime.now(dt.UTC).isoformat(timespec="seconds")}
+
+
+#: the pictures ``--pictures`` renders from each kept result's HDF5 file (the job service's renderers)
+PICTURES = ("wiggers", "flow_energy", "aorta_wss", "leaflet_wss", "plane_velocity", "plane_pressure",
+            "potential")
+
+
+def _picture(case: str, art: str) -> Path:
+    return ROOT / "docs" / "img" / f"heart3d-{case}-{art}.png"
+
+
+def render_pictures(results: Path, level: str = "3d-coarse") -> list[Path]:
+    """Render the Wiggers diagram and the 3D pictures of every case whose ``level`` result file is in
+    ``results`` into ``docs/img/heart3d-<case>-<picture>.png``, with the renderers the job service uses."""
+    import os
+
+    os.environ.setdefault("PYVISTA_OFF_SCREEN", "true")
+    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkOSOpenGLRenderWindow")
+    from solver.output.hdf5 import read_result
+    from solver.output.plots import plot_flow_energy, plot_wiggers
+    from worker.execute import RENDERERS
+
+    out = []
+    for case in CASES:
+        h5 = _path(results, level, case, ".h5")
+        if not h5.exists():
+            continue
+        res = read_result(h5)
+        events = res["summary"].get("events", {})
+        out.append(plot_wiggers(res["timeseries"], events, _picture(case, "wiggers"),
+                                title=f"{level}, {case}: the kept beat (phase-averaged)"))
+        metrics = res["summary"]["metrics"]
+        out.append(plot_flow_energy(res["timeseries"], metrics, _picture(case, "flow_energy"),
+                                    title=f"{level}, {case}: K(t) in LV + LA + aorta, valve flows"))
+        for art in PICTURES[2:]:
+            RENDERERS[art](h5, _picture(case, art))
+            out.append(_picture(case, art))
+    return out
 
 
 def _fmt(fmt: str, v: Any) -> str:
@@ -155,6 +200,11 @@ def render(results: Path) -> str:
                           f"{conv.get('fluid_steps', '?')} fluid steps{cost}; "
                           f"kept {s.get('generated_at', '?')}."]
         lines.append("")
+        pics = [p for p in (_picture(case, a) for a in PICTURES) if p.exists()]
+        if pics:
+            lines += [f"Pictures of the `3d-coarse` result ({', '.join(PICTURES)}; made by `--pictures` "
+                      "from the result file with the job service's renderers):", ""]
+            lines += [f"![{p.stem}](img/{p.name})" for p in pics] + [""]
     have = [c for c in CASES if ("3d-coarse", c) in found]
     if len(have) >= 2:
         lines += ["## With severity (3d-coarse)", "", "| quantity | " + " | ".join(have) + " | rises? |",
@@ -179,6 +229,8 @@ def main() -> None:
     ap.add_argument("--from-checkpoint", type=Path, help="keep a summary from this checkpoint's records "
                     "(one --cases and one --levels entry) and render")
     ap.add_argument("--discard-beats", type=int, default=1, help="with --from-checkpoint")
+    ap.add_argument("--pictures", action="store_true", help="render the pictures of the 3d-coarse result "
+                    "files found into docs/img and write the page")
     args = ap.parse_args()
     if args.from_checkpoint is not None:
         if len(args.cases) != 1 or len(args.levels) != 1:
@@ -188,6 +240,9 @@ def main() -> None:
         args.results.mkdir(parents=True, exist_ok=True)
         _path(args.results, args.levels[0], args.cases[0], ".json").write_text(
             json.dumps(summary, indent=1, default=float) + "\n")
+    elif args.pictures:
+        for p in render_pictures(args.results):
+            print(f"wrote {p.relative_to(ROOT)}")
     elif not args.render_only:
         for level in args.levels:
             for case in args.cases:

@@ -70,3 +70,36 @@ def plot_pv_loop(timeseries: dict[str, np.ndarray], path: str | os.PathLike, tit
         ax.set_title(title)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def plot_flow_energy(timeseries: dict[str, np.ndarray], metrics: dict[str, float], path: str | os.PathLike,
+                     title: str = "") -> Path:
+    """The 3D levels' kinetic energy K(t) of the blood over the beat, with its systolic peak and its E
+    and A waves marked where ``metrics`` has their times (:mod:`solver.metrics.beat3d`), and the mitral
+    and aortic flows below."""
+    t = np.asarray(timeseries["t_s"])
+    t = t - t[0]
+    fig, (ax_k, ax_q) = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True,
+                                     gridspec_kw={"height_ratios": [1.4, 1]})
+    ke = np.asarray(timeseries["K_mJ"])
+    ax_k.plot(t, ke, color="#8e44ad", lw=2.0)
+    ax_k.set_ylabel("kinetic energy K (mJ)")
+    ax_k.grid(alpha=0.25)
+    for key, label in (("kinetic_energy_systolic_peak", "systole"), ("kinetic_energy_e", "E"),
+                       ("kinetic_energy_a", "A")):
+        tk = metrics.get(key + "_time_s")
+        if tk is not None and np.isfinite(tk):
+            ax_k.plot([tk], [float(np.interp(tk, t, ke))], "o", color="#2c3e50", ms=5)
+            ax_k.annotate(label, (tk, float(np.interp(tk, t, ke))), xytext=(4, 4), textcoords="offset points",
+                          fontsize=9)
+    ax_q.plot(t, timeseries["Q_mitral_mL_per_s"], color="#27ae60", lw=1.6, label="mitral")
+    ax_q.plot(t, timeseries["Q_aortic_mL_per_s"], color="#c0392b", lw=1.6, label="aortic")
+    ax_q.axhline(0.0, color="0.5", lw=0.8)
+    ax_q.set_ylabel("flow (mL/s)")
+    ax_q.set_xlabel("time in beat (s)")
+    ax_q.legend(loc="upper right", frameon=False)
+    ax_q.grid(alpha=0.25)
+    if title:
+        ax_k.set_title(title)
+    fig.tight_layout()
+    return _save(fig, path)

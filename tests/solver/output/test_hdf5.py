@@ -4,7 +4,7 @@ import pytest
 
 from solver.case import Case
 from solver.output.hdf5 import read_result, write_result
-from solver.output.plots import plot_pv_loop, plot_wiggers
+from solver.output.plots import plot_flow_energy, plot_pv_loop, plot_wiggers
 from solver.run import simulate
 
 
@@ -40,6 +40,19 @@ def test_plots_are_png(result, tmp_path):
                  plot_pv_loop(result.timeseries, tmp_path / "pv.png")):
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert path.stat().st_size > 10_000
+
+
+def test_flow_energy_plot_marks_the_waves_it_has(tmp_path):
+    t = np.linspace(0.0, 0.8, 401)
+    ts = {"t_s": t, "K_mJ": 1 + 8 * np.exp(-((t - 0.25) / 0.04) ** 2) + 3 * np.exp(-((t - 0.56) / 0.03) ** 2),
+          "Q_mitral_mL_per_s": 500 * np.exp(-((t - 0.55) / 0.035) ** 2),
+          "Q_aortic_mL_per_s": np.where((t > 0.1) & (t < 0.4), 400 * np.sin(np.pi * (t - 0.1) / 0.3), 0.0)}
+    m = {"kinetic_energy_systolic_peak_time_s": 0.25, "kinetic_energy_e_time_s": 0.56,
+         "kinetic_energy_a_time_s": float("nan")}  # no A wave found: left unmarked
+    path = plot_flow_energy(ts, m, tmp_path / "k.png", "t")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 10_000
+    with pytest.raises(KeyError):
+        plot_flow_energy({"t_s": t}, m, tmp_path / "none.png")
 
 
 def test_result_states_its_level_and_accuracy(result, tmp_path):
