@@ -40,6 +40,18 @@ state: 206 against 74 mL/s unsealed, 117 against 76 at k = 1 (the centroids, 3 9
 against 79 at k = 2. So points denser than the nodes do not close the rest of the gap: what is left
 is not the spacing of the points.
 
+Tissue drag (:meth:`ImmersedSolid.set_drag`; the heart scene's ``tissue_drag`` 0.5). The sealed surface
+left the wall sweeping 1.5 times the blood it moved. With ``n = S[1]`` the nodes' spread density and
+``S[U] / n`` their spread velocity (the step's stencils at X*), every RK3 substep relaxes the blood by
+``fraction * min(1, n / full)`` of the way towards it: a porous solid's (Brinkman) drag on the blood
+that moves relative to the tissue inside the wall and within a kernel width of it; uniform (rigid)
+motion and blood far from the tissue are untouched. Severe case at 2.5 mm from rest to 0.5 s: the LV's
+volume balance went from -24 to -7.6 mL and its pressure from 117 to 227 mmHg (the leak had relieved it).
+
+Length-dependent tension (:meth:`ImmersedSolid.set_length_dependence`): each tet's tension times
+``max(0, 1 + beta (lambda - 1))``, ``lambda = |F f0|`` at X* (a stretch, no rate: no stiff dashpot in the
+explicit step).
+
 Stability. The force is explicit in X, so the step is limited by the solid's stiffness acting on the
 mass of the fluid it is spread onto. The solid's element bounds (:mod:`solver.structure.solid_kernels`)
 give ``K_e <= lam_e M_e`` with ``lam_e m_e = V0_e A_e gamma_e``, so ``K <= D`` with the diagonal node
@@ -136,6 +148,45 @@ def _tether(x, x0, idx, k, n, F):  # pragma: no cover - numba
     return energy
 
 
+@njit(cache=True)
+def _drag(dens, mom, fraction, full, coef, target, u, f, inv_dt, make):  # pragma: no cover - numba
+    """The tissue drag on one velocity component's (flat) grid. ``make``: set ``coef`` (the fraction
+    relaxed per substep, ``fraction * min(1, dens / full)``) and ``target`` (the spread node velocity
+    ``mom / dens``) from the spread node density and momentum; then ``f += coef (target - u) inv_dt``
+    wherever ``coef > 0``."""
+    for g in range(u.shape[0]):
+        if make:
+            d = dens[g]
+            if d > 1e-3 * full:
+                coef[g] = fraction * min(1.0, d / full)
+                target[g] = mom[g] / d
+            else:
+                coef[g] = 0.0
+        if coef[g] > 0.0:
+            f[g] += coef[g] * (target[g] - u[g]) * inv_dt
+
+
+@njit(cache=True)
+def _length_factor(x, tets, grads, fibres, beta, ta, out):  # pragma: no cover - numba
+    """``out[e] = ta[e] max(0, 1 + beta (lambda_e - 1))`` with ``lambda_e = |F_e f0_e|`` the fibre
+    stretch of tet ``e`` at the positions ``x``; returns the smallest stretch."""
+    lmin = 1e300
+    for e in range(tets.shape[0]):
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        for a in range(4):
+            d = grads[e, a, 0] * fibres[e, 0] + grads[e, a, 1] * fibres[e, 1] + grads[e, a, 2] * fibres[e, 2]
+            i = tets[e, a]
+            a0 += x[i, 0] * d
+            a1 += x[i, 1] * d
+            a2 += x[i, 2] * d
+        lam = (a0 * a0 + a1 * a1 + a2 * a2) ** 0.5
+        lmin = min(lmin, lam)
+        out[e] = ta[e] * max(0.0, 1.0 + beta * (lam - 1.0))
+    return lmin
+
+
 def sub_triangle_points(k: int) -> np.ndarray:
     """Barycentric coordinates (k^2, 3) of the centroids of the k^2 sub-triangles of a triangle split
     k times along each edge: equal weights 1/k^2 integrate linear functions exactly."""
@@ -203,6 +254,58 @@ class ImmersedSolid(PeskinHooks):
             self.set_tension(tension)
         self._seal(sealed_faces, seal_points_per_edge)
         self._clear_tether()
+        self.set_drag(0.0)
+        self.set_length_dependence(0.0)
+
+    # ---- length-dependent tension -------------------------------------------------------------
+    def set_length_dependence(self, beta: float) -> None:
+        """The active tension of each tet scaled by ``max(0, 1 + beta (lambda - 1))``, ``lambda`` its
+        fibre stretch ``|F f0|`` at the step's midpoint ``X*`` against the stress-free mesh (0: the
+        isometric tension as given; Land et al. 2012's length dependence ``1 + beta_0 (lambda - 1)``,
+        whose beta_0 they fit at 1.45-4.9): a fibre that has shortened in the ejection pulls less
+        than one held long by a stenosis (Frank-Starling)."""
+        if not (math.isfinite(beta) and 0.0 <= beta <= 20.0):
+            raise InputError("beta must be between 0 and 20.", field="beta")
+        self._beta = float(beta)
+        self._ta_eff = np.zeros(self.solid.n_tets) if beta > 0.0 else np.zeros(0)
+
+    # ---- tissue drag --------------------------------------------------------------------------
+    def set_drag(self, fraction: float, full_density: float = 0.5) -> None:
+        """Tissue drag (0: none): in every RK3 substep the blood at each staggered point is relaxed by
+        ``fraction * min(1, n / full_density)`` of the way towards the nodes' velocity there, where
+        ``n = S[1]`` is the nodes' spread density (nodes per cell) and the target ``S[U] / S[1]`` the
+        spread of the nodes' MLS velocity ``U = I[u^n](X*)`` (clamped nodes 0), both with the step's
+        stencils at ``X*``. It acts only on the blood moving relative to the tissue inside the wall
+        and within a kernel width of it (a fluid at rest, or in a rigid motion, is left as it is) and
+        holds the blood in the wall to the tissue's motion, as the drag of a porous solid (Brinkman)."""
+        if not (math.isfinite(fraction) and 0.0 <= fraction < 1.0):
+            raise InputError("The drag fraction must be in [0, 1).", field="drag")
+        if not (math.isfinite(full_density) and full_density > 0.0):
+            raise InputError("full_density must be positive.", field="full_density")
+        self._drag_fraction = float(fraction)
+        self._drag_full = float(full_density)
+        self._drag_grids: list[list[np.ndarray]] = []
+        self._Ud = np.zeros((self.solid.n_nodes, 3)) if fraction > 0.0 else np.zeros((0, 3))
+        self._ones = np.ones(self.solid.n_nodes) if fraction > 0.0 else np.zeros(0)
+
+    def _drag_setup(self) -> None:
+        """Spread the node density and momentum (stencils at X*) for this step's drag."""
+        if not self._drag_grids:  # dens, mom, coef, target per component (flat views)
+            shape = self._grid[0].shape
+            self._drag_grids = [[np.zeros(shape) for _ in range(4)] for _ in range(3)]
+        U = self._Ud
+        U.fill(0.0)
+        self._interpolate(self._u_old, U, 1.0)
+        U[self._fixed] = 0.0
+        for c, name in enumerate("uvw"):
+            dens, mom = self._drag_grids[c][0], self._drag_grids[c][1]
+            dens.fill(0.0)
+            mom.fill(0.0)
+            IK.spread9(self._ones, self._ones, self._st[name], self._phi[name], dens, self._no_total, -1,
+                       self._rows, 1, 1)
+            np.copyto(self._val, U[:, c])
+            IK.spread9(self._val, self._ones, self._st[name], self._phi[name], mom, self._no_total, -1,
+                       self._rows, 1, 1)
 
     # ---- tether -------------------------------------------------------------------------------
     def set_tether(self, stiffness_N_per_m: np.ndarray, normals: np.ndarray | None = None) -> None:
@@ -380,6 +483,9 @@ class ImmersedSolid(PeskinHooks):
         if self._qidx.shape[0]:
             self._seal_stencils(self._xs)
         ta = self._ta_Pa if self._active else self._no_ta
+        if self._active and self._beta > 0.0:
+            _length_factor(self._xs, sol.tets, sol._grads, sol.fibres, self._beta, self._ta_Pa, self._ta_eff)
+            ta = self._ta_eff
         self.elastic_energy_J = sol._eval(self._xs, self._F, 1, ta, 0)  # passive + active, one pass
         self.elastic_energy_J += self._tether_forces(self._xs, self._F)
         jmin = float(sol._stats[0])
@@ -408,8 +514,17 @@ class ImmersedSolid(PeskinHooks):
                     np.copyto(self._qval, self._qF[:, c])
                     IK.spread9(self._qval, self._qcoef, self._qst[name], self._qphi[name], g,
                                self._no_total, -1, self._qrows, 1, 1)
+            if self._drag_fraction > 0.0:
+                self._drag_setup()
         for g, f in zip(self._grid, (stage.fx, stage.fy, stage.fz), strict=True):
             f += g
+        if self._drag_fraction > 0.0:
+            inv = 1.0 / stage.dt_substep_s
+            for c, (u, f) in enumerate(zip((stage.u, stage.v, stage.w), (stage.fx, stage.fy, stage.fz),
+                                           strict=True)):
+                d = self._drag_grids[c]
+                _drag(d[0].ravel(), d[1].ravel(), self._drag_fraction, self._drag_full, d[2].ravel(),
+                      d[3].ravel(), u.ravel(), f.reshape(-1), inv, stage.substep == 0)
 
     def _after_step(self, fluid: FluidSolver, step: int, time_s: float, dt_s: float) -> None:
         new = [fluid.padded[n] for n in "uvw"]

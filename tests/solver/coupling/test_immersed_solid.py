@@ -38,14 +38,15 @@ def cavity_faces(heart) -> np.ndarray:
     return bf[endo[bf].all(axis=1)][:, [0, 2, 1]]
 
 
-def scene(heart, tension=None, n=24, bulk_kPa=1000.0, sealed=False):
+def scene(heart, tension=None, n=24, bulk_kPa=1000.0, sealed=False, drag=0.0, clamp=True):
     m, p = heart.myocardium, heart.params
-    base = np.abs(m.points[:, 2] - p.base_z_mm) < 1e-6
+    base = (np.abs(m.points[:, 2] - p.base_z_mm) < 1e-6) & clamp
     solid = TetSolid.from_mesh(m, MyocardiumMaterial(bulk_modulus_kPa=bulk_kPa), clamped=base)
     box = Box((n, n, n), (L, L, L), origin=ORIGIN)
     fluid = FluidSolver(box, FluidParameters(kinematic_viscosity_m2_per_s=NU, density_kg_per_m3=RHO),
                         TimeStepping(viscous="explicit"), planner_effort="FFTW_ESTIMATE", threads=1)
     ib = ImmersedSolid(box, solid, RHO, tension, sealed_faces=cavity_faces(heart) if sealed else None)
+    ib.set_drag(drag)
     ib.attach(fluid)
     return fluid, solid, ib
 
@@ -62,9 +63,9 @@ def test_at_rest_nothing_moves(heart):
     assert abs(solid.time_s - 10 * dt) < 1e-15
 
 
-@pytest.mark.parametrize("sealed", [False, True])
-def test_contraction_ejects_through_the_base(heart, sealed):
-    fluid, solid, ib = scene(heart, tension=lambda t: 20.0 * min(t / 0.04, 1.0), sealed=sealed)
+@pytest.mark.parametrize("sealed, drag", [(False, 0.0), (True, 0.0), (True, 0.5)])
+def test_contraction_ejects_through_the_base(heart, sealed, drag):
+    fluid, solid, ib = scene(heart, tension=lambda t: 20.0 * min(t / 0.04, 1.0), sealed=sealed, drag=drag)
     p = heart.params
     faces = cavity_faces(heart)
     dt = ib.time_step_estimate()
@@ -173,6 +174,47 @@ def test_sealed_nodes_move_with_the_projected_velocity(heart):
     assert float(np.sqrt(np.mean(a * a))) < float(np.sqrt(np.mean(b * b)))
 
 
+def test_drag_relaxes_only_the_blood_moving_against_the_tissue(heart):
+    """A uniform flow is a rigid motion of blood and tissue together: no drag anywhere. On top of it a
+    random perturbation is relaxed by the fraction where the nodes' density is full, by less at the
+    wall's edge, and left alone a kernel width away from the tissue."""
+    from solver.fluid.solver import Substep
+
+    fraction = 0.5
+    fluid, solid, ib = scene(heart, drag=fraction, clamp=False)
+    fluid.advance(steps=1, dt=ib.time_step_estimate())  # allocate; the solid at rest stays at rest
+    shape, dts = fluid.box.padded_shape, 1e-4
+    u0 = [np.full(shape, 0.01 * (c + 1)) for c in range(3)]
+    for c, name in enumerate("uvw"):
+        fluid.padded[name][...] = u0[c]
+    ib.sync()
+
+    def force(u):
+        f = [np.zeros(shape) for _ in range(3)]
+        ib(Substep(fluid.step_count, 0, fluid.time_s, dts, fluid.time_s + dts, *[a.copy() for a in u], *f,
+                   fluid.box))
+        return f
+
+    f = force(u0)
+    assert max(float(np.abs(a).max()) for a in f) * dts < 1e-12  # round-off (measured 3e-14 m/s)
+    noise = [np.random.default_rng(c).normal(0.0, 0.1, shape) for c in range(3)]
+    f = force([a + b for a, b in zip(u0, noise, strict=True)])
+    du = [a * dts for a in f]
+    coef = [ib._drag_grids[c][2] for c in range(3)]
+    full = [c == fraction for c in coef]
+    assert all(m.sum() > 1000 for m in full)  # the wall's cells (1563 nodes, 4 mm cells)
+    for c in range(3):
+        assert np.allclose(du[c][full[c]], -fraction * noise[c][full[c]] + fraction * (
+            ib._drag_grids[c][3][full[c]] - u0[c][full[c]]), atol=1e-14)
+        assert float(np.abs(du[c][coef[c] == 0.0]).max()) < 1e-15  # the at-rest solid's round-off
+        edge = (coef[c] > 0.0) & (coef[c] < fraction)
+        assert edge.sum() > 100
+    # a kernel width off the tissue nothing is touched: the box's corners are far from the wall
+    assert all(float(np.abs(a[:4, :4, :4]).max()) < 1e-15 for a in du)
+    with pytest.raises(InputError):
+        ib.set_drag(1.0)
+
+
 def test_tether_pulls_back_along_the_normal_and_enters_the_step_limit(heart):
     fluid, solid, ib = scene(heart)
     dt_free = ib.time_step_estimate()
@@ -222,6 +264,42 @@ def test_inputs_and_inversion(heart):
     with pytest.raises(SolverDiverged) as err:
         fluid.advance(steps=1, dt=1e-5)
     assert err.value.cause == "inverted"
+
+
+@pytest.mark.parametrize("stretch", [0.9, 1.05])
+def test_length_dependent_tension_scales_with_the_fibre_stretch(heart, stretch):
+    """A uniform dilation by s stretches every fibre by s, so with beta the active force is that of
+    the tension scaled by 1 + beta (s - 1); a rotation leaves every fibre's length, and the factor 1."""
+    from solver.coupling.immersed_solid import _length_factor
+
+    beta = 4.0
+    fluid, solid, ib = scene(heart, clamp=False)
+    ta = np.random.default_rng(2).uniform(10.0, 40.0, solid.n_tets)
+    c = solid.x.mean(axis=0)
+    dilated = c + stretch * (solid.x - c)
+    out = np.zeros(solid.n_tets)
+    lmin = _length_factor(dilated, solid.tets, solid._grads, solid.fibres, beta, ta, out)
+    assert lmin == pytest.approx(stretch, rel=1e-12)
+    assert np.allclose(out, ta * (1.0 + beta * (stretch - 1.0)), rtol=1e-12)
+    th = 0.7
+    rot = np.array([[np.cos(th), -np.sin(th), 0.0], [np.sin(th), np.cos(th), 0.0], [0.0, 0.0, 1.0]])
+    _length_factor((solid.x - c) @ rot.T, solid.tets, solid._grads, solid.fibres, beta, ta, out)
+    assert np.allclose(out, ta, rtol=1e-12)
+    # in the coupled step: the nodal forces with beta exceed those without by beta (s - 1) times
+    # the active forces of the given tension (the passive forces of the dilated tissue are the same)
+    F, xs = [], None
+    for b in (0.0, beta):
+        fl, so, im = scene(heart, tension=ta, clamp=False)
+        im.set_length_dependence(b)
+        so.x[:] = c + stretch * (so.x - c)
+        fl.advance(steps=1, dt=1e-6)
+        F.append(im._F.copy())
+        xs = im._xs
+    active = so.active_forces(xs, ta, np.zeros_like(so.x))
+    assert np.allclose(F[1] - F[0], beta * (stretch - 1.0) * active, rtol=1e-8, atol=1e-12)
+    assert float(np.abs(active).max()) > 1e-4
+    with pytest.raises(InputError):
+        ib.set_length_dependence(-1.0)
 
 
 def test_active_membrane_hook_adds_its_force():
