@@ -116,10 +116,12 @@ OUTPUTS_3D_HEART = frozenset({
 #: Registered but not offered to jobs (``available=False``) until a validation run has measured their cost and
 #: error (``make validate`` writes them): they run from the CLI and the tests.
 _HEART_LIMITS = (
-    "NOT YET VALIDATED (issue #8 open; not offered to jobs): the rigid LA, aorta and base leak blood "
-    "through their diffuse immersed-boundary walls (30-80 mL/s out of the aorta at 70-80 mmHg at 2.5 mm), "
-    "the valve plane is fixed, the leaflets are reduced-order (one opening coordinate each), two beats "
-    "from rest with the first discarded. See docs/left-heart.md."
+    "NOT YET VALIDATED (issue #8 open; not offered to jobs): the aorta is rigid, so the whole column of "
+    "blood between the valve and the Windkessel accelerates as one and raises the normal LV's pressure "
+    "(the paper's aorta is compliant); the aortic cusps do not close on the reversed flow (normal case: "
+    "regurgitant fraction 0.74); the rigid LA, aorta and base walls are diffuse immersed boundaries; "
+    "the valve plane is fixed, the leaflets are reduced-order (one opening coordinate each); two beats "
+    "from rest with the first discarded. See docs/left-heart.md and docs/validation-3d.md."
 )
 
 register(FidelityLevel(

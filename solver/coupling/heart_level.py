@@ -60,8 +60,12 @@ def run_heart_level(case: Case, fidelity: str, spacing_mm: float, progress: Prog
 
     t0 = time.perf_counter()
     cpu0 = time.process_time()
+    resumed_s = 0.0  # a re-queued job's CPU time covers only what it ran after its checkpoint
     if checkpoint_path is not None:
         Path(checkpoint_path).parent.mkdir(parents=True, exist_ok=True)
+        if Path(checkpoint_path).exists():
+            with np.load(checkpoint_path) as z:
+                resumed_s = float(z["fluid_clock"][0]) if "fluid_clock" in z.files else 0.0
     period_s = 60.0 / case.heart_rate_bpm
     snapshot = HeartSnapshot(t_from_s=(beats - 1) * period_s)  # the kept (last) beat
     run = run_heart(case, beats=float(beats), params=HeartSceneParameters(spacing_mm=spacing_mm),
@@ -82,7 +86,8 @@ def run_heart_level(case: Case, fidelity: str, spacing_mm: float, progress: Prog
         "cells": list(sc.box.cells),
         "fluid_steps": int(len(series["t_s"])),
         "cpu_s": cpu,
-        "cpu_s_per_beat": cpu / beats,
+        "cpu_s_per_beat": cpu * period / max(beats * period - resumed_s, 1e-9),
+        "resumed_from_s": resumed_s,
         "metrics_beat_std": out.get("metrics_beat_std", {}),
         "flags": out.get("flags", {}),
         "windkessel_end_mmHg": float(series["p_wk_Pa"][-1] / MMHG),

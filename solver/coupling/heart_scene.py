@@ -106,15 +106,27 @@ class HeartSceneParameters:
     #: the shell (holding it, 1, is unstable next to the direct forcing; 0: free). At 2.5 mm in systole
     #: the aorta lost 49 of the 65 mL/s it took in to the bath free, 24 damped at 0.5 (heart_walls)
     channel_damping: float = 0.5
+    #: the myocardium's tissue drag (ImmersedSolid.set_drag): the fraction of the blood's motion
+    #: relative to the tissue's taken out every substep inside the wall and within a kernel width of it
+    #: (0: none). Severe case from rest to 0.5 s at 2.5 mm: free (0), the LV's pressure stopped at 117
+    #: mmHg and its volume balance was -24 mL with 7.3 mL through the valve; at 0.5 the LV reached 227
+    #: mmHg (paper 234), -7.6 mL, 17.0 mL through the valve, jet 3.85 m/s (2.10 free)
+    tissue_drag: float = 0.5
     #: the tissue's bulk modulus (its explicit limit is not in the step bound: the fluid carries the
     #: dilatation). At 1000 kPa the apical wall's tets, compressed under the refilling jet, oscillated
     #: node by node and inverted at 0.817 s (0.803 s with a quarter of the veins' resistance); at 200
     #: the normal run went through its whole first beat (2.5 mm, from rest)
     bulk_modulus_kPa: float = 200.0
     #: the LV's Nash-Panfilov amplitude k_Ta (Nash & Panfilov 2004: 47.9 kPa). The paper does not give
-    #: its value. At 47.9 the LV's pressure stopped at 71-78 mmHg whatever the valve; 1.5 times the
-    #: tension took it from 73 to 106 mmHg within 5 ms in systole (2.5 mm, normal, from 0.30 s)
-    lv_k_ta_kPa: float = 76.6
+    #: its value. Without the tissue drag the LV's pressure stopped at 71-78 mmHg at 47.9 whatever the
+    #: valve (the leak through the wall relieved it); 76.6 gave 118 mmHg. With the drag (2.5 mm, from
+    #: rest, first systole): 76.6 gave normal 225 mmHg (EF 0.63), severe 227; 76.6 with the length
+    #: dependence at 6: normal 193 (EF 0.40), severe 220; 60 at 4: normal 162 (EF 0.41)
+    lv_k_ta_kPa: float = 60.0
+    #: the LV tension's length dependence (ImmersedSolid.set_length_dependence; 0: isometric). It lowers
+    #: the pressure of an ejecting LV more than that of one held by a stenosis: at k_Ta 76.6, 0 -> 6 took
+    #: the normal case from 225 to 193 mmHg and the severe from 227 to 220 (lv_k_ta_kPa)
+    tension_length_beta: float = 4.0
     venous_pressure_mmHg: float = 8.0
     #: the pulmonary veins' resistance as a multiple of the 0D model's
     vein_resistance_scale: float = 1.0
@@ -153,6 +165,11 @@ class HeartSceneParameters:
             raise InputError("pericardium_reach must be in (0, 1].", field="pericardium_reach")
         if not (isinstance(self.channel_damping, (int, float)) and 0.0 <= self.channel_damping <= 1.0):
             raise InputError("channel_damping must be between 0 and 1.", field="channel_damping")
+        beta = self.tension_length_beta
+        if not (isinstance(beta, (int, float)) and 0.0 <= beta <= 20.0):
+            raise InputError("tension_length_beta must be between 0 and 20.", field="tension_length_beta")
+        if not (isinstance(self.tissue_drag, (int, float)) and 0.0 <= self.tissue_drag < 1.0):
+            raise InputError("tissue_drag must be in [0, 1).", field="tissue_drag")
         for name in ("viscosity_m2_per_s", "cfl", "dt_scale", "bulk_modulus_kPa", "venous_pressure_mmHg",
                      "vein_tube_mm", "lv_k_ta_kPa", "vein_resistance_scale"):
             v = getattr(self, name)
@@ -298,6 +315,8 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
     sealed = heart.lv_endocardium_myo[wall_faces] if p.seal_points_per_edge else None
     immersed = ImmersedSolid(box, solid, RHO_BLOOD, sealed_faces=sealed,
                              seal_points_per_edge=max(1, p.seal_points_per_edge))
+    immersed.set_drag(p.tissue_drag)
+    immersed.set_length_dependence(p.tension_length_beta)
     if p.pericardium_kPa_per_mm > 0.0:
         k, normals = _pericardium(heart, solid, p.pericardium_kPa_per_mm, p.pericardium_reach)
         immersed.set_tether(k, normals)

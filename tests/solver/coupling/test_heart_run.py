@@ -66,13 +66,14 @@ def test_bad_inputs_and_divergence():
     for bad in ({"seal_points_per_edge": -1}, {"pressure_wall_mesh_ratio": 0.1}, {"aorta_mesh_ratio": 2.0},
                 {"channel_damping": 1.5}, {"pericardium_kPa_per_mm": -1.0}, {"pericardium_reach": 0.0},
                 {"apex_tether_mm": 100.0}, {"apex_tether_N_per_m": -5.0}, {"lv_k_ta_kPa": 0.0},
-                {"vein_resistance_scale": 0.0}):
+                {"vein_resistance_scale": 0.0}, {"tissue_drag": 1.0}, {"tension_length_beta": 30.0}):
         with pytest.raises(InputError) as err:
             HeartSceneParameters(**bad)  # type: ignore[arg-type]
         assert err.value.field == next(iter(bad)), bad
-    # a CFL far above the immersed myocardium's limit: the run fails with a cause instead of NaNs
+    # a step far above the immersed myocardium's limit: the run fails with a cause instead of NaNs
+    # (without the tissue drag: with it at 0.5 this run from rest still stood at 0.02 s)
     with pytest.raises(SolverDiverged) as exc:
-        big = HeartSceneParameters(spacing_mm=3.0, dt_scale=20.0)
+        big = HeartSceneParameters(spacing_mm=3.0, dt_scale=20.0, tissue_drag=0.0)
         run_heart(Case(severity="normal"), beats=0.02, params=big, chunk_s=0.005)
     assert exc.value.cause in ("nan", "cfl", "energy", "inverted")
     assert math.isfinite(exc.value.time_s)
