@@ -263,7 +263,8 @@ class ImmersedSolid(PeskinHooks):
         fibre stretch ``|F f0|`` at the step's midpoint ``X*`` against the stress-free mesh (0: the
         isometric tension as given; Land et al. 2012's length dependence ``1 + beta_0 (lambda - 1)``,
         whose beta_0 they fit at 1.45-4.9): a fibre that has shortened in the ejection pulls less
-        than one held long by a stenosis (Frank-Starling)."""
+        than one held long by a stenosis (Frank-Starling). :attr:`tension_kPa` stays the tension as
+        given (the EP's), before the factor."""
         if not (math.isfinite(beta) and 0.0 <= beta <= 20.0):
             raise InputError("beta must be between 0 and 20.", field="beta")
         self._beta = float(beta)
@@ -522,6 +523,8 @@ class ImmersedSolid(PeskinHooks):
             inv = 1.0 / stage.dt_substep_s
             for c, (u, f) in enumerate(zip((stage.u, stage.v, stage.w), (stage.fx, stage.fy, stage.fz),
                                            strict=True)):
+                if not (u.flags.c_contiguous and f.flags.c_contiguous):  # flat views, not copies
+                    raise RuntimeError("The tissue drag needs C-contiguous velocity and force arrays.")
                 d = self._drag_grids[c]
                 _drag(d[0].ravel(), d[1].ravel(), self._drag_fraction, self._drag_full, d[2].ravel(),
                       d[3].ravel(), u.ravel(), f.reshape(-1), inv, stage.substep == 0)
