@@ -106,6 +106,14 @@ class HeartSceneParameters:
     #: the shell (holding it, 1, is unstable next to the direct forcing; 0: free). At 2.5 mm in systole
     #: the aorta lost 49 of the 65 mL/s it took in to the bath free, 24 damped at 0.5 (heart_walls)
     channel_damping: float = 0.5
+    #: the aortic cusps' open end pulled towards the closed one by this factor (HeartValves; 1: the valve
+    #: level's open configuration). Fully open at 1, 90 % of each cusp's nodes lie within 0.9 cells of
+    #: the aorta's wall markers, in its direct forcing's reach: in the normal case (2.5 mm) the cusps
+    #: stayed open while 240 mL/s flowed back (their load equal to the hinge's k q), regurgitant fraction
+    #: 0.74 over the kept beat. From rest to 0.7 s at 0.6 they closed by 0.5 s, the back-flow fell to
+    #: 14 mL/s, the aortic pressure held 70-77 mmHg (25 at 1) and the mitral E wave filled at 145 mL/s;
+    #: open orifice 2.17 cm^2 (2.68 at 1; 1.44 at 0.4)
+    aortic_open_scale: float = 0.6
     #: the myocardium's tissue drag (ImmersedSolid.set_drag): the fraction of the blood's motion
     #: relative to the tissue's taken out every substep inside the wall and within a kernel width of it
     #: (0: none). Severe case from rest to 0.5 s at 2.5 mm: free (0), the LV's pressure stopped at 117
@@ -168,6 +176,8 @@ class HeartSceneParameters:
         beta = self.tension_length_beta
         if not (isinstance(beta, (int, float)) and 0.0 <= beta <= 20.0):
             raise InputError("tension_length_beta must be between 0 and 20.", field="tension_length_beta")
+        if not (isinstance(self.aortic_open_scale, (int, float)) and 0.1 <= self.aortic_open_scale <= 1.0):
+            raise InputError("aortic_open_scale must be in [0.1, 1].", field="aortic_open_scale")
         if not (isinstance(self.tissue_drag, (int, float)) and 0.0 <= self.tissue_drag < 1.0):
             raise InputError("tissue_drag must be in [0, 1).", field="tissue_drag")
         for name in ("viscosity_m2_per_s", "cfl", "dt_scale", "bulk_modulus_kPa", "venous_pressure_mmHg",
@@ -385,7 +395,7 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
         channel = shell_mask(box, [(aorta_mesh.nodes, aorta_mesh.faces)], free, solid.nodes0_m, inner=0.0,
                              outer=p.shell_inner_cells)
         fluid.add_forcing(WallShell(box, channel | shell.cells, fraction=p.channel_damping, exclude=shell))
-    valves = HeartValves(heart, case, box, RHO_BLOOD)
+    valves = HeartValves(heart, case, box, RHO_BLOOD, aortic_open_scale=p.aortic_open_scale)
     ib = ImmersedBoundary(box, [*rigid, *valves.bodies], iterations=p.ib_iterations,
                           density_kg_per_m3=RHO_BLOOD)
     ib.attach(fluid, scheme="predictor")

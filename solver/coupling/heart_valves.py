@@ -104,7 +104,7 @@ class HeartValves:
                  aortic_opening_pressure_mmHg: float = OPENING_PRESSURE_MMHG,
                  added_mass_factor: float = ADDED_MASS_FACTOR, damping_ratio: float = DAMPING_RATIO,
                  added_damping_velocity: float = ADDED_DAMPING_VELOCITY,
-                 material: MembraneMaterial | None = None,
+                 material: MembraneMaterial | None = None, aortic_open_scale: float = 1.0,
                  q0: Any = None, time_s: float = 0.0):
         if not (math.isfinite(fluid_density) and fluid_density > 0.0):
             raise InputError("fluid_density must be > 0.", field="fluid_density")
@@ -112,6 +112,8 @@ class HeartValves:
                           ("aortic_opening_pressure_mmHg", aortic_opening_pressure_mmHg)):
             if not (math.isfinite(val) and val > 0.0):
                 raise InputError(f"{name} must be > 0.", field=name)
+        if not (math.isfinite(aortic_open_scale) and 0.1 <= aortic_open_scale <= 1.0):
+            raise InputError("aortic_open_scale must be in [0.1, 1].", field="aortic_open_scale")
         q_init = self._initial(q0)
         material = material or MembraneMaterial()
         h = float(min(box.spacing))
@@ -132,6 +134,7 @@ class HeartValves:
         self.aortic_leaflets = aortic_cusps(heart, case.resolved_blocked_fraction)
         aortic = aortic_configurations(heart, case.resolved_blocked_fraction, self.aortic_leaflets)
         for cp, (closed, opened) in zip(self.aortic_leaflets, aortic, strict=True):
+            opened = closed + aortic_open_scale * (opened - closed)  # the open end of the path, pulled in
             n_s = len(np.unique(np.round(cp.s, 12)))
             n_t = cp.mesh.n_nodes // n_s
             idx = np.arange(cp.mesh.n_nodes).reshape(n_s, n_t)

@@ -66,7 +66,8 @@ def test_bad_inputs_and_divergence():
     for bad in ({"seal_points_per_edge": -1}, {"pressure_wall_mesh_ratio": 0.1}, {"aorta_mesh_ratio": 2.0},
                 {"channel_damping": 1.5}, {"pericardium_kPa_per_mm": -1.0}, {"pericardium_reach": 0.0},
                 {"apex_tether_mm": 100.0}, {"apex_tether_N_per_m": -5.0}, {"lv_k_ta_kPa": 0.0},
-                {"vein_resistance_scale": 0.0}, {"tissue_drag": 1.0}, {"tension_length_beta": 30.0}):
+                {"vein_resistance_scale": 0.0}, {"tissue_drag": 1.0}, {"tension_length_beta": 30.0},
+                {"aortic_open_scale": 0.05}):
         with pytest.raises(InputError) as err:
             HeartSceneParameters(**bad)  # type: ignore[arg-type]
         assert err.value.field == next(iter(bad)), bad

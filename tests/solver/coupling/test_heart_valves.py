@@ -206,3 +206,23 @@ def test_smoke_3d_forward_push_opens_mitral(heart):
     assert q[-1, 1] > 0.15 and q[-1, 0] > 0.01, f"mitral opening after 32 ms {np.round(q[-1], 3)}"
     assert valves.opening["aortic"].max() < 0.05
     assert valves.geometric_orifice_areas()["mitral"] > 2.0 * a0
+
+
+def test_aortic_open_scale_pulls_the_open_cusps_in_and_keeps_the_calibration(heart, box):
+    """The open end of the cusps' path pulled in by 0.6: the same opening pressure holds q = dp / p_open
+    (the hinge is calibrated on the path), the fully open orifice is smaller and the cusps' open nodes
+    lie on 0.6 of the way to the valve level's open shape."""
+    s06 = HeartValves(heart, Case(), box, aortic_open_scale=0.6, **STRUCTURE)
+    s10 = HeartValves(heart, Case(), box, **STRUCTURE)
+    for a, b in zip(s06.cusps[2:], s10.cusps[2:], strict=True):
+        np.testing.assert_allclose(a.delta, 0.6 * b.delta, rtol=0, atol=1e-15)
+    s = upstream_sign(s06)
+    frac = 0.4
+    qs = run(s06, s, frac * MITRAL_OPENING_PRESSURE_MMHG * MMHG, frac * OPENING_PRESSURE_MMHG * MMHG, 0.6,
+             dt=1e-3, frozen=True)
+    np.testing.assert_allclose(qs[-1], frac, rtol=1e-4)
+    for v in (s06, s10):
+        run(v, s, 4.0 * MMHG, 15.0 * MMHG, 0.03)
+    assert s06.geometric_orifice_areas()["aortic"] < 0.9 * s10.geometric_orifice_areas()["aortic"]
+    with pytest.raises(InputError):
+        HeartValves(heart, Case(), box, aortic_open_scale=0.0)
