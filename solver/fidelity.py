@@ -118,8 +118,8 @@ OUTPUTS_3D_HEART = frozenset({
 _HEART_LIMITS = (
     "NOT YET VALIDATED (issue #8 open; not offered to jobs): the aorta is rigid, so the whole column of "
     "blood between the valve and the Windkessel accelerates as one and raises the normal LV's pressure "
-    "(the paper's aorta is compliant); the aortic cusps do not close on the reversed flow (normal case: "
-    "regurgitant fraction 0.74); the rigid LA, aorta and base walls are diffuse immersed boundaries; "
+    "(the paper's aorta is compliant) and makes a water-hammer at the cusps' closure; the rigid LA, aorta "
+    "and base walls are diffuse immersed boundaries; "
     "the valve plane is fixed, the leaflets are reduced-order (one opening coordinate each); two beats "
     "from rest with the first discarded. See docs/left-heart.md and docs/validation-3d.md."
 )
