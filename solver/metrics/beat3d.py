@@ -47,7 +47,7 @@ is exact for a piecewise-linear record):
   phase-averaged record, in the diastolic window between the end of one ejection and the start
   of the next (wrapping around the beat): E is the highest point of q_MV and A the highest
   point of a second hump separated from it by a dip of at least ``EA_PROMINENCE`` of the peak
-  (the earlier of the two is E). K's E and A peaks are the highest points of K rising out of a
+  and itself at least that far above zero (the earlier of the two is E). K's E and A peaks are the highest points of K rising out of a
   dip of the same relative depth in [mitral opening, diastasis] and [diastasis, mitral
   closure] (mitral open: q_MV above ``MITRAL_OPEN_FRACTION`` of its peak). Peaks are refined by
   a parabola through the three grid points. A wave not found is NaN in ``waves`` with its
@@ -350,7 +350,9 @@ def _waves(t: np.ndarray, q_mv_x: np.ndarray, q_av_x: np.ndarray, ke_x: np.ndarr
     right = _hump_after(y, i1, depth)
     left_r = _hump_after(y[::-1], length - 1 - i1, depth)
     left = None if left_r is None else length - 1 - left_r
-    others = [j for j in (left, right) if j is not None and 0 < j]
+    # a second hump is forward flow of at least the prominence: the rise back from the mitral
+    # regurgitation at its closure to a slow leak (a hump below zero) is not an A wave
+    others = [j for j in (left, right) if j is not None and 0 < j and y[j] >= depth]
     if not others:
         d, v = _refine(y, i1)
         out.update(mitral_e_peak_mL_per_s=v, mitral_e_time_s=when(i1, d), e_wave_found=True)

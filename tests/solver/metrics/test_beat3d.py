@@ -224,6 +224,17 @@ def test_missing_a_wave_is_nan_with_a_flag():
     assert any("fused" in n for n in r["notes"])
 
 
+def test_rise_back_from_mitral_regurgitation_is_not_an_a_wave():
+    """No atrial kick, but the mitral valve leaks back at its late closure (100 mL/s) and the flow then
+    creeps back to zero: the rise out of that dip is no forward hump, so A is not found."""
+    rec = _record(a_wave=False)
+    tau = np.mod(rec["t_s"], T)
+    rec["q_mv_m3_per_s"] = rec["q_mv_m3_per_s"] - 100e-6 * _gauss(tau, 0.68, 0.015)
+    r = beat_metrics(rec, T)
+    assert r["flags"]["e_wave_found"] and not r["flags"]["a_wave_found"]
+    assert r["metrics"]["mitral_e_peak_mL_per_s"] == pytest.approx(500.0, rel=1e-3)
+
+
 def test_a_wave_taller_than_e_is_still_the_later_one():
     """Impaired relaxation (E/A < 1, common with AS): the earlier hump is E even when lower."""
     w = beat_metrics(_record(e_mL_per_s=250.0, a_mL_per_s=450.0), T)["waves"]
