@@ -47,12 +47,12 @@ is exact for a piecewise-linear record):
   phase-averaged record, in the diastolic window between the end of one ejection and the start
   of the next (wrapping around the beat): E is the highest point of q_MV and A the highest
   point of a second hump separated from it by a dip of at least ``EA_PROMINENCE`` of the peak
-  and itself at least that far above zero (the earlier of the two is E). K's E and A peaks are the highest points of K rising out of a
-  dip of the same relative depth in [mitral opening, diastasis] and [diastasis, mitral
-  closure] (mitral open: q_MV above ``MITRAL_OPEN_FRACTION`` of its peak). Peaks are refined by
-  a parabola through the three grid points. A wave not found is NaN in ``waves`` with its
-  ``*_found`` flag False (E/A fused, no atrial kick) and is left out of ``metrics``, which holds
-  finite numbers only.
+  and itself at least that far above zero (the earlier of the two is E). K's E and A peaks are
+  the highest points of K rising out of a dip of the same relative depth in [mitral opening,
+  diastasis] and [diastasis, mitral closure] (mitral open: q_MV above ``MITRAL_OPEN_FRACTION`` of
+  its peak). Peaks are refined by a parabola through the three grid points. A wave not found is
+  NaN in ``waves`` with its ``*_found`` flag False (E/A fused, no atrial kick) and is left out of
+  ``metrics``, which holds finite numbers only.
 - Wiggers arrays: every record phase-averaged over the kept beats on a uniform phase grid
   (:func:`solver.metrics.flow3d.phase_average`), in the units of ``SimulationResult.timeseries``.
 
