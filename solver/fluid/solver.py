@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol, cast
+from typing import TYPE_CHECKING, Protocol, cast
 
 import numba
 import numpy as np
@@ -23,6 +23,9 @@ from solver.grid.boundary import OPEN, PERIODIC, VELOCITY, Profile
 from solver.grid.box import AXES, COMPONENTS, FACES, Box
 from solver.operators.stencils import upwind_tables
 from solver.operators.tridiagonal import factor_line, solve_lines
+
+if TYPE_CHECKING:
+    from solver.fluid.compliance import CompliantRegion
 
 
 @dataclass
@@ -207,6 +210,7 @@ class FluidSolver:
         self._forcings_after: list[Forcing] = []
         self._bc_updates: list[BoundaryUpdate] = []
         self._post_steps: list[PostStep] = []
+        self._sinks: list[CompliantRegion] = []
         self.time_s = 0.0
         self.step_count = 0
         self.dt_s = 0.0
@@ -313,6 +317,17 @@ class FluidSolver:
         not rebind arrays."""
         self._post_steps.append(hook)
 
+    def add_volume_sink(self, sink: CompliantRegion) -> None:
+        """Register a volume sink coupled implicitly in every projection (a compliant wall:
+        :class:`solver.fluid.compliance.CompliantRegion`); it solves its Poisson problem once here.
+        The projected velocity then has ``div u = -Q w`` over the sink's cells."""
+        from solver.fluid.compliance import CompliantRegion
+
+        if not isinstance(sink, CompliantRegion):
+            raise InputError("sink must be a CompliantRegion.", field="sink")
+        sink.bind(self)
+        self._sinks.append(sink)
+
     def add_boundary_update(self, update: BoundaryUpdate) -> None:
         """Register ``update(fluid, time_s) -> None``, called at the start of every substep's boundary
         fill with the time the substep reaches; it may rewrite ``fluid.face_velocity(face)`` planes."""
@@ -404,6 +419,8 @@ class FluidSolver:
         rdx, rdy, rdz = self._rd
         K.divergence(self._u, self._v, self._w, self.poisson.rhs, nx, ny, nz, rdx, rdy, rdz, 1.0 / adt)
         sol = self.poisson.solve()
+        for sink in self._sinks:
+            sink.project(sol, self._p, adt)
         K.copy_to_interior(sol, self._phi)
         bfill.apply(self._fill_phi)
         K.correct(self._u, self._v, self._w, self._p, self._phi, nx, ny, nz, rdx, rdy, rdz, adt, beta)
