@@ -60,12 +60,8 @@ def run_heart_level(case: Case, fidelity: str, spacing_mm: float, progress: Prog
 
     t0 = time.perf_counter()
     cpu0 = time.process_time()
-    resumed_s = 0.0  # a re-queued job's CPU time covers only what it ran after its checkpoint
     if checkpoint_path is not None:
         Path(checkpoint_path).parent.mkdir(parents=True, exist_ok=True)
-        if Path(checkpoint_path).exists():
-            with np.load(checkpoint_path) as z:
-                resumed_s = float(z["fluid_clock"][0]) if "fluid_clock" in z.files else 0.0
     period_s = 60.0 / case.heart_rate_bpm
     snapshot = HeartSnapshot(t_from_s=(beats - 1) * period_s)  # the kept (last) beat
     run = run_heart(case, beats=float(beats), params=HeartSceneParameters(spacing_mm=spacing_mm),
@@ -78,6 +74,7 @@ def run_heart_level(case: Case, fidelity: str, spacing_mm: float, progress: Prog
     out = beat_metrics({k: series[k] for k in METRIC_SERIES}, period, discard_beats=1,
                        lvot_area_m2=float(np.pi * r_a * r_a))
     cpu = time.process_time() - cpu0
+    resumed_s = run.resumed_from_s  # a re-queued job's CPU time covers only what it ran after its checkpoint
     convergence: dict[str, Any] = {
         "kind": f"{beats} beats from rest, the first discarded, the rest phase-averaged",
         "beats_run": beats,

@@ -41,7 +41,7 @@ CancelFn = Callable[[], bool]
 
 SERIES = ("t_s", "dt_s", "p_la_Pa", "p_lv_Pa", "p_ao_Pa", "q_mv_m3_per_s", "q_av_m3_per_s", "v_lv_m3",
           "v_la_m3", "ke_J", "jet_m_per_s", "goa_m2", "lvot_velocity_m_per_s", "q_out_m3_per_s",
-          "q_in_m3_per_s", "p_wk_Pa", "ta_lv_kPa", "q_mitral", "q_aortic")
+          "q_in_m3_per_s", "p_wk_Pa", "ta_lv_kPa", "q_mitral", "q_aortic", "q_wall_m3_per_s")
 
 
 class Observer(Protocol):
@@ -69,6 +69,9 @@ class HeartRun:
             if not ob.prefix.startswith("obs_"):
                 raise InputError("An observer's prefix must start with 'obs_'.", field="observers")
         self.rec: dict[str, list[float]] = {k: [] for k in SERIES}
+        #: the simulated time this run was restored at (0: from rest); a resumed job's CPU time covers
+        #: only what it ran after it
+        self.resumed_from_s = 0.0
         fl = scene.fluid
         self._sq = np.zeros(scene.box.cells)
         self._work = np.zeros(scene.box.cells)
@@ -114,7 +117,7 @@ class HeartRun:
                 self.lv_volume(), s["v_la_m3"], ke, math.sqrt(float(sq[self._jet_mask].max())), goa,
                 s["lvot"].mean_velocity(fl), sc.outlet.plug.flux(fl), q_in, sc.windkessel.p_C,
                 float(np.mean(sc.ep.tension_kPa()["lv"])), float(np.mean(q["mitral"])),
-                float(np.mean(q["aortic"])))
+                float(np.mean(q["aortic"])), sc.aortic_wall.flow_m3_per_s if sc.aortic_wall else 0.0)
         for k, v in zip(SERIES, vals, strict=True):
             r[k].append(float(v))
 
@@ -133,6 +136,8 @@ class HeartRun:
         for k, end in enumerate(self._ends()):
             st.update({f"end{k}_{key}": np.asarray(v, dtype=float) for key, v in end.state().items()})
         st.update({f"rec_{k}": np.asarray(v) for k, v in self.rec.items()})
+        if sc.aortic_wall is not None:
+            st.update({f"wall_{k}": np.asarray(v) for k, v in sc.aortic_wall.state().items()})
         for ob in self.observers:
             st.update({k: np.asarray(v) for k, v in ob.state().items() if k.startswith(ob.prefix)})
         return st
@@ -144,6 +149,7 @@ class HeartRun:
             np.copyto(fl.padded[n], st[f"fluid_{n}"])
         t, n_steps, dt = (float(v) for v in st["fluid_clock"])
         fl.time_s, fl.step_count, fl.dt_s = t, int(n_steps), dt
+        self.resumed_from_s = t
         sc.solid.set_positions(st["solid_x"], st["solid_v"])
         sc.solid.time_s = t
         sc.ep.restore({k[3:]: v for k, v in st.items() if k.startswith("ep_")})
@@ -151,6 +157,8 @@ class HeartRun:
         for k, end in enumerate(self._ends()):
             pre = f"end{k}_"
             end.restore({key[len(pre):]: float(v) for key, v in st.items() if key.startswith(pre)})
+        if sc.aortic_wall is not None:
+            sc.aortic_wall.restore({k[5:]: float(v) for k, v in st.items() if k.startswith("wall_")})
         self.rec = {k: list(map(float, st[f"rec_{k}"])) for k in SERIES}
         sc.myocardium.sync()
         sc.myocardium.set_tension(sc.ep.tension_kPa()["lv"])

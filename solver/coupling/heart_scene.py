@@ -26,7 +26,8 @@ Set-up (SI units, the frame and parts of :func:`solver.geometry.left_heart.left_
     0D ends    pressure plugs (:mod:`solver.coupling.ends`): in each vein tube the venous reservoir's
                pressure (minus its resistance times the flow) drives blood into the atrium; in the last
                part of the descending aorta the Windkessel's pressure (the 0D model's systemic values)
-               holds the aortic pressure against the bath
+               holds the aortic pressure against the bath; the ascending aorta's and arch's compliance
+               (taken from the Windkessel's) a sink over their lumen, implicit in the projection
 
 Not the paper's: the LA and the aorta are rigid here (the paper's are deforming membranes), the valve
 plane is fixed, the leaflets are reduced-order, and the blood is Newtonian with the upwind-biased
@@ -53,6 +54,7 @@ from solver.electrophysiology.heart import HeartEP, HeartEPParameters
 from solver.electrophysiology.tension import NashPanfilovParams
 from solver.errors import InputError
 from solver.fluid import FluidParameters, FluidSolver, TimeStepping
+from solver.fluid.compliance import CompliantRegion
 from solver.geometry.left_heart import LeftHeart, LeftHeartParameters, left_heart
 from solver.geometry.veins import plug_specs, vein_tubes
 from solver.grid import Box
@@ -106,14 +108,16 @@ class HeartSceneParameters:
     #: the shell (holding it, 1, is unstable next to the direct forcing; 0: free). At 2.5 mm in systole
     #: the aorta lost 49 of the 65 mL/s it took in to the bath free, 24 damped at 0.5 (heart_walls)
     channel_damping: float = 0.5
-    #: the aortic cusps' open end pulled towards the closed one by this factor (HeartValves; 1: the valve
-    #: level's open configuration). Fully open at 1, 90 % of each cusp's nodes lie within 0.9 cells of
-    #: the aorta's wall markers, in its direct forcing's reach: in the normal case (2.5 mm) the cusps
-    #: stayed open while 240 mL/s flowed back (their load equal to the hinge's k q), regurgitant fraction
-    #: 0.74 over the kept beat. From rest to 0.7 s at 0.6 they closed by 0.5 s, the back-flow fell to
-    #: 14 mL/s, the aortic pressure held 70-77 mmHg (25 at 1) and the mitral E wave filled at 145 mL/s;
-    #: open orifice 2.17 cm^2 (2.68 at 1; 1.44 at 0.4)
-    aortic_open_scale: float = 0.6
+    #: the aortic cusps' open end pulled towards the closed one until the median distance of their mobile
+    #: nodes from the aorta's wall markers is at least this many cells (HeartValves; 0: the valve level's
+    #: open configuration). Fully open, the normal cusps lay within a median 0.30 cells of the sinus wall,
+    #: in its direct forcing's reach, and stayed open while 240 mL/s flowed back (their load equal to the
+    #: hinge's k q; regurgitant fraction 0.74 over the kept beat, 2.5 mm); pulled in to 0.6 of the path
+    #: (0.65 cells) they closed by 0.5 s, the back-flow fell to 14 mL/s and the aortic pressure held. Mild
+    #: (0.93 cells fully open), moderate (1.71) and severe (2.20) closed fully open (regurgitant fraction
+    #: 0.15, 0.15, 0.21), and pulling the severe case in to 0.6 narrowed its jet from 3.61 to 2.36 m/s:
+    #: so only the normal valve is pulled in (to 0.6 at 2.5 mm, 0.7 at 2.0)
+    aortic_open_clearance_cells: float = 0.6
     #: the myocardium's tissue drag (ImmersedSolid.set_drag): the fraction of the blood's motion
     #: relative to the tissue's taken out every substep inside the wall and within a kernel width of it
     #: (0: none). Severe case from rest to 0.5 s at 2.5 mm: free (0), the LV's pressure stopped at 117
@@ -135,6 +139,14 @@ class HeartSceneParameters:
     #: the pressure of an ejecting LV more than that of one held by a stenosis: at k_Ta 76.6, 0 -> 6 took
     #: the normal case from 225 to 193 mmHg and the severe from 227 to 220 (lv_k_ta_kPa)
     tension_length_beta: float = 4.0
+    #: the ascending aorta's and arch's compliance (mL/mmHg; 0: the rigid tube): a sink over their lumen
+    #: coupled implicitly in the projection (solver.fluid.compliance), taken from the Windkessel's so the
+    #: total stays the 0D model's. Rigid, the column from the root to the outlet plug (fitted inertance
+    #: 8.6e5 Pa s^2/m^3) raised the normal LV 50-80 mmHg above its aorta in the acceleration and made a
+    #: 249 mmHg water-hammer at the aortic closure
+    aorta_compliance_mL_per_mmHg: float = 0.5
+    #: the wall's viscous resistance in series with that compliance (mmHg s/mL)
+    aorta_wall_resistance_mmHg_s_per_mL: float = 0.0
     venous_pressure_mmHg: float = 8.0
     #: the pulmonary veins' resistance as a multiple of the 0D model's
     vein_resistance_scale: float = 1.0
@@ -176,10 +188,20 @@ class HeartSceneParameters:
         beta = self.tension_length_beta
         if not (isinstance(beta, (int, float)) and 0.0 <= beta <= 20.0):
             raise InputError("tension_length_beta must be between 0 and 20.", field="tension_length_beta")
-        if not (isinstance(self.aortic_open_scale, (int, float)) and 0.1 <= self.aortic_open_scale <= 1.0):
-            raise InputError("aortic_open_scale must be in [0.1, 1].", field="aortic_open_scale")
+        c = self.aortic_open_clearance_cells
+        if not (isinstance(c, (int, float)) and 0.0 <= c <= 3.0):
+            raise InputError("aortic_open_clearance_cells must be between 0 and 3.",
+                             field="aortic_open_clearance_cells")
         if not (isinstance(self.tissue_drag, (int, float)) and 0.0 <= self.tissue_drag < 1.0):
             raise InputError("tissue_drag must be in [0, 1).", field="tissue_drag")
+        c_ao = self.aorta_compliance_mL_per_mmHg
+        if not (isinstance(c_ao, (int, float)) and 0.0 <= c_ao <= 1.2):
+            raise InputError("aorta_compliance_mL_per_mmHg must be between 0 and 1.2 (the 0D model's total "
+                             "arterial compliance is 1.55).", field="aorta_compliance_mL_per_mmHg")
+        r_w = self.aorta_wall_resistance_mmHg_s_per_mL
+        if not (isinstance(r_w, (int, float)) and 0.0 <= r_w <= 1.0):
+            raise InputError("aorta_wall_resistance_mmHg_s_per_mL must be between 0 and 1.",
+                             field="aorta_wall_resistance_mmHg_s_per_mL")
         for name in ("viscosity_m2_per_s", "cfl", "dt_scale", "bulk_modulus_kPa", "venous_pressure_mmHg",
                      "vein_tube_mm", "lv_k_ta_kPa", "vein_resistance_scale"):
             v = getattr(self, name)
@@ -206,6 +228,8 @@ class HeartScene:
     windkessel: Windkessel
     sensors: dict[str, Any]
     rigid: list[RigidBody]
+    #: the ascending aorta's and arch's compliance (None: rigid)
+    aortic_wall: CompliantRegion | None = None
 
 
 def _base_faces(heart: LeftHeart) -> TriangleMesh:
@@ -248,6 +272,24 @@ def _pericardium(heart: LeftHeart, solid: TetSolid, kpa_per_mm: float, reach: fl
     s = (x0[:, 2] - za) / (zb - za)
     kappa = 1e6 * kpa_per_mm * np.clip(1.0 - s / reach, 0.0, 1.0)  # Pa/m
     return np.where(ok, kappa * area, 0.0), normals
+
+
+def _compliant_aorta(heart: LeftHeart, box: Box, lumen: np.ndarray) -> np.ndarray:
+    """The lumen's cells from the sinotubular junction to the end of the arch (nearest centreline sample
+    past the junction, in the root/ascending or arch segment): the part of the aorta whose stretch the
+    sink stands for."""
+    from scipy.spatial import cKDTree
+
+    cl = heart.aorta_centreline
+    hp = heart.params
+    s_stj = cl.arc_length[0] + 1e-3 * (hp.sinus_height_mm + hp.lvot_length_mm)
+    XC = np.stack(np.meshgrid(*(box.centres(a) for a in range(3)), indexing="ij"), axis=-1)
+    idx = np.flatnonzero(lumen.ravel())
+    _, near = cKDTree(cl.points).query(XC.reshape(-1, 3)[idx])
+    keep = (cl.arc_length[near] >= s_stj) & (cl.segment[near] <= 1)
+    mask = np.zeros(box.cells, dtype=bool)
+    mask.reshape(-1)[idx[keep]] = True
+    return mask
 
 
 def _box(heart: LeftHeart, spacing_mm: float) -> Box:
@@ -374,9 +416,16 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
 
     # ---- 0D ends (body forces, before the direct forcing) -----------------------------------------
     specs = plug_specs(heart, p.vein_tube_mm)
+    c_ao = p.aorta_compliance_mL_per_mmHg
     wk = Windkessel(circ.characteristic_impedance_mmHg_s_per_mL * MMHG * 1e6,
-                    circ.arterial_compliance_mL_per_mmHg * 1e-6 / MMHG,
+                    (circ.arterial_compliance_mL_per_mmHg - c_ao) * 1e-6 / MMHG,
                     circ.systemic_resistance_mmHg_s_per_mL * MMHG * 1e6, p0_Pa=80.0 * MMHG)
+    aortic_wall = None
+    if c_ao > 0.0:
+        aortic_wall = CompliantRegion(_compliant_aorta(heart, box, lumens["aorta"]), c_ao * 1e-6 / MMHG,
+                                      RHO_BLOOD, p.aorta_wall_resistance_mmHg_s_per_mL * MMHG * 1e6,
+                                      p0_Pa=wk.p_C)
+        fluid.add_volume_sink(aortic_wall)
     ao = specs["aorta"]
     ao_plug = PressurePlug(box, ao["centre_m"], ao["axis"], ao["radius_m"], ao["length_m"], RHO_BLOOD)
     outlet = OutletEnd(ao_plug, wk)
@@ -395,7 +444,8 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
         channel = shell_mask(box, [(aorta_mesh.nodes, aorta_mesh.faces)], free, solid.nodes0_m, inner=0.0,
                              outer=p.shell_inner_cells)
         fluid.add_forcing(WallShell(box, channel | shell.cells, fraction=p.channel_damping, exclude=shell))
-    valves = HeartValves(heart, case, box, RHO_BLOOD, aortic_open_scale=p.aortic_open_scale)
+    valves = HeartValves(heart, case, box, RHO_BLOOD,
+                         aortic_open_clearance_cells=p.aortic_open_clearance_cells)
     ib = ImmersedBoundary(box, [*rigid, *valves.bodies], iterations=p.ib_iterations,
                           density_kg_per_m3=RHO_BLOOD)
     ib.attach(fluid, scheme="predictor")
@@ -407,4 +457,4 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
     sensors = _sensors(heart, box, lumens, shell, dt_solid, period)
     return HeartScene(case=case, params=p, heart=heart, box=box, fluid=fluid, solid=solid,
                       myocardium=immersed, ep=ep, valves=valves, ib=ib, inlets=inlets, outlet=outlet,
-                      windkessel=wk, sensors=sensors, rigid=rigid)
+                      windkessel=wk, sensors=sensors, rigid=rigid, aortic_wall=aortic_wall)

@@ -84,6 +84,30 @@ NAMES = ("mitral_anterior", "mitral_posterior", "aortic_0", "aortic_1", "aortic_
 VALVES = {"mitral": (0, 1), "aortic": (2, 3, 4)}
 
 
+#: the open scales :func:`_clear_scale` tries, largest first
+_SCALES = tuple(round(1.0 - 0.05 * k, 2) for k in range(19))
+
+
+def _clear_scale(heart: LeftHeart, aortic: list[tuple[np.ndarray, np.ndarray]], largest: float,
+                 cell_m: float, clearance_cells: float) -> float:
+    """The largest scale of the aortic cusps' opening path (at most ``largest``, from :data:`_SCALES`)
+    at which the median distance of their mobile nodes (those the full path moves by more than a
+    quarter of a cell) from the aorta's wall (its nodes and face centroids, where its direct forcing's
+    markers are) is at least ``clearance_cells`` cells; the smallest tried if none is."""
+    from scipy.spatial import cKDTree
+
+    ao = heart.aorta
+    tree = cKDTree(np.vstack([ao.nodes[ao.faces].mean(axis=1), ao.nodes]))
+    moving = [(closed, opened - closed) for closed, opened in aortic]
+    masks = [np.linalg.norm(d, axis=1) > 0.25 * cell_m for _, d in moving]
+    scales = [x for x in _SCALES if x <= largest + 1e-12]
+    for x in scales:
+        pts = np.vstack([(c + x * d)[m] for (c, d), m in zip(moving, masks, strict=True)])
+        if len(pts) == 0 or float(np.median(tree.query(pts)[0])) >= clearance_cells * cell_m:
+            return x
+    return scales[-1]
+
+
 class HeartValves:
     """The five reduced-order leaflets of the left heart and their ``PrescribedBody`` objects.
 
@@ -105,7 +129,7 @@ class HeartValves:
                  added_mass_factor: float = ADDED_MASS_FACTOR, damping_ratio: float = DAMPING_RATIO,
                  added_damping_velocity: float = ADDED_DAMPING_VELOCITY,
                  material: MembraneMaterial | None = None, aortic_open_scale: float = 1.0,
-                 q0: Any = None, time_s: float = 0.0):
+                 aortic_open_clearance_cells: float = 0.0, q0: Any = None, time_s: float = 0.0):
         if not (math.isfinite(fluid_density) and fluid_density > 0.0):
             raise InputError("fluid_density must be > 0.", field="fluid_density")
         for name, val in (("mitral_opening_pressure_mmHg", mitral_opening_pressure_mmHg),
@@ -114,6 +138,10 @@ class HeartValves:
                 raise InputError(f"{name} must be > 0.", field=name)
         if not (math.isfinite(aortic_open_scale) and 0.1 <= aortic_open_scale <= 1.0):
             raise InputError("aortic_open_scale must be in [0.1, 1].", field="aortic_open_scale")
+        c = aortic_open_clearance_cells
+        if not (isinstance(c, int | float) and math.isfinite(c) and 0.0 <= c <= 3.0):
+            raise InputError("aortic_open_clearance_cells must be between 0 and 3.",
+                             field="aortic_open_clearance_cells")
         q_init = self._initial(q0)
         material = material or MembraneMaterial()
         h = float(min(box.spacing))
@@ -133,8 +161,11 @@ class HeartValves:
             cusps.append(Cusp(closed, opened, lf.mesh.faces, props, q0=q_init[len(cusps)], time_s=time_s))
         self.aortic_leaflets = aortic_cusps(heart, case.resolved_blocked_fraction)
         aortic = aortic_configurations(heart, case.resolved_blocked_fraction, self.aortic_leaflets)
+        #: the aortic cusps' open end, as a fraction of the valve level's open configuration
+        self.aortic_open_scale = (_clear_scale(heart, aortic, aortic_open_scale, h, c) if c > 0.0
+                                  else float(aortic_open_scale))
         for cp, (closed, opened) in zip(self.aortic_leaflets, aortic, strict=True):
-            opened = closed + aortic_open_scale * (opened - closed)  # the open end of the path, pulled in
+            opened = closed + self.aortic_open_scale * (opened - closed)  # the path's open end, pulled in
             n_s = len(np.unique(np.round(cp.s, 12)))
             n_t = cp.mesh.n_nodes // n_s
             idx = np.arange(cp.mesh.n_nodes).reshape(n_s, n_t)

@@ -36,8 +36,11 @@ def test_records_are_finite_and_fill_from_rest(straight):
     # the venous reservoir (8 mmHg) fills the atrium: pulmonary inflow, LA pressure rising towards it
     assert (s["q_in_m3_per_s"][5:] > 0).all()
     assert 0.0 < s["p_la_Pa"][-1] < 1.5 * 8.0 * MMHG  # (a start-up overshoot above the 8 mmHg)
-    # the Windkessel's 80 mmHg is pushed into the aorta from the outlet: the aortic probe pressure rises
-    assert s["p_ao_Pa"][-1] > s["p_ao_Pa"][5] > 0.0
+    # the aorta's compliant wall starts charged to the Windkessel's 80 mmHg and holds the lumen near it
+    # from the first step (rigid, the pressure rose from 0 as the plug pushed it in); the wall feeds the
+    # lumen's leaks to the bath and through the closed valve
+    assert 60 * MMHG < s["p_ao_Pa"][-1] < 110 * MMHG
+    assert (s["q_wall_m3_per_s"][5:] < 0.0).all()
     assert s["p_wk_Pa"][0] == pytest.approx(80 * MMHG, rel=0.01)
     # valves start closed and stay (nearly) closed: no EP yet in the ventricle
     assert s["q_aortic"].max() < 0.05
@@ -52,6 +55,8 @@ def test_checkpoint_resume_is_bit_identical(straight, tmp_path):
     assert ck.exists() and first.scene.fluid.time_s < 0.5 * BEATS * 1.0 + 1e-9
     resumed = run_heart(Case(severity="normal"), beats=BEATS, params=PARAMS, chunk_s=0.0025,
                         checkpoint_path=ck)
+    assert straight.resumed_from_s == 0.0
+    assert resumed.resumed_from_s == pytest.approx(first.scene.fluid.time_s, rel=1e-12)
     a, b = straight.series(), resumed.series()
     for k in SERIES:
         assert np.array_equal(a[k], b[k]), k
@@ -67,7 +72,8 @@ def test_bad_inputs_and_divergence():
                 {"channel_damping": 1.5}, {"pericardium_kPa_per_mm": -1.0}, {"pericardium_reach": 0.0},
                 {"apex_tether_mm": 100.0}, {"apex_tether_N_per_m": -5.0}, {"lv_k_ta_kPa": 0.0},
                 {"vein_resistance_scale": 0.0}, {"tissue_drag": 1.0}, {"tension_length_beta": 30.0},
-                {"aortic_open_scale": 0.05}):
+                {"aortic_open_clearance_cells": -0.5}, {"aorta_compliance_mL_per_mmHg": 1.5},
+                {"aorta_compliance_mL_per_mmHg": -0.1}, {"aorta_wall_resistance_mmHg_s_per_mL": -1.0}):
         with pytest.raises(InputError) as err:
             HeartSceneParameters(**bad)  # type: ignore[arg-type]
         assert err.value.field == next(iter(bad)), bad

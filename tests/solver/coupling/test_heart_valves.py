@@ -226,3 +226,32 @@ def test_aortic_open_scale_pulls_the_open_cusps_in_and_keeps_the_calibration(hea
     assert s06.geometric_orifice_areas()["aortic"] < 0.9 * s10.geometric_orifice_areas()["aortic"]
     with pytest.raises(InputError):
         HeartValves(heart, Case(), box, aortic_open_scale=0.0)
+
+
+def test_open_clearance_pulls_in_only_the_cusps_that_reach_the_wall(heart, box):
+    """The clearance rule: the normal cusps, fully open, lie within a third of a cell of the sinus wall
+    (median of their mobile nodes), so they are pulled in to the largest scale that keeps them 0.6 cells
+    off it; the severe cusps' short mobile part stays far from the wall and keeps the full path."""
+    from scipy.spatial import cKDTree
+
+    h = float(min(box.spacing))
+    ao = heart.aorta
+    tree = cKDTree(np.vstack([ao.nodes[ao.faces].mean(axis=1), ao.nodes]))
+    full = HeartValves(heart, Case(), box, **STRUCTURE)
+
+    def median_cells(scale: float) -> float:
+        pts = [(c.closed + scale * c.delta)[np.linalg.norm(c.delta, axis=1) > 0.25 * h]
+               for c in full.cusps[2:]]
+        return float(np.median(tree.query(np.vstack(pts))[0])) / h
+
+    normal = HeartValves(heart, Case(), box, aortic_open_clearance_cells=0.6, **STRUCTURE)
+    s = normal.aortic_open_scale
+    assert median_cells(1.0) < 0.6 and s < 1.0
+    assert median_cells(s) >= 0.6 > median_cells(s + 0.05)
+    for a, b in zip(normal.cusps[2:], full.cusps[2:], strict=True):
+        np.testing.assert_allclose(a.delta, s * b.delta, rtol=0, atol=1e-15)
+    severe = HeartValves(heart, Case(severity="severe"), box, aortic_open_clearance_cells=0.6, **STRUCTURE)
+    assert severe.aortic_open_scale == 1.0
+    with pytest.raises(InputError) as e:
+        HeartValves(heart, Case(), box, aortic_open_clearance_cells=-1.0)
+    assert e.value.field == "aortic_open_clearance_cells"
