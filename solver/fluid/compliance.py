@@ -104,6 +104,7 @@ class CompliantRegion:
         rhs[...] = 0.0
         rhs.reshape(-1)[self._cells] = 1.0 / (self._n * fluid.box.cell_volume)
         self._psi = np.array(fluid.poisson.solve(), copy=True)
+        self._work = np.empty_like(self._psi)
         fluid.poisson.rhs[...] = 0.0
         self._psi_mean = float(self._psi.reshape(-1)[self._cells].mean())
         i, j, k = np.unravel_index(self._cells, self.mask.shape)
@@ -129,7 +130,8 @@ class CompliantRegion:
         a = self.rho * (a + float(buf.sum())) / self._n
         b = self.rho * self._psi_mean / adt
         q = (a - self.p_ref - self.volume_m3 / self.C) / (adt / self.C + self.R - b)
-        phi += (q / adt) * psi
+        np.multiply(psi, q / adt, out=self._work)  # no allocation in the step
+        phi += self._work
         self.volume_m3 += adt * q
         self.flow_m3_per_s = q
         self.pressure_Pa = a + b * q
