@@ -42,8 +42,9 @@ RESOLUTIONS_MM = {"3d-coarse": 2.5, "3d-medium": 2.0}
 BEATS = 2
 
 MODEL_NAME = ("left heart, 3D FSEI (monodomain EP, Nash-Panfilov tension, Guccione myocardium immersed "
-              "in the blood (Peskin type), rigid LA / aorta / base, reduced-order mitral and aortic "
-              "leaflets with the frozen calcified band, pulmonary venous reservoir and Windkessel ends)")
+              "in the blood (Peskin type), rigid LA / base, a rigid aorta with its compliance as a sink "
+              "over the lumen, reduced-order mitral and aortic leaflets with the frozen calcified band, "
+              "pulmonary venous reservoir and Windkessel ends)")
 
 
 def run_heart_level(case: Case, fidelity: str, spacing_mm: float, progress: ProgressFn | None = None,

@@ -29,8 +29,9 @@ Set-up (SI units, the frame and parts of :func:`solver.geometry.left_heart.left_
                holds the aortic pressure against the bath; the ascending aorta's and arch's compliance
                (taken from the Windkessel's) a sink over their lumen, implicit in the projection
 
-Not the paper's: the LA and the aorta are rigid here (the paper's are deforming membranes), the valve
-plane is fixed, the leaflets are reduced-order, and the blood is Newtonian with the upwind-biased
+Not the paper's: the LA and the aorta are rigid here (the paper's are deforming membranes; the aorta's
+stretch is stood for by the sink over its lumen, which takes the volume but not the wall's motion), the
+valve plane is fixed, the leaflets are reduced-order, and the blood is Newtonian with the upwind-biased
 advection of the fluid core at these coarse grids.
 """
 
@@ -141,9 +142,9 @@ class HeartSceneParameters:
     tension_length_beta: float = 4.0
     #: the ascending aorta's and arch's compliance (mL/mmHg; 0: the rigid tube): a sink over their lumen
     #: coupled implicitly in the projection (solver.fluid.compliance), taken from the Windkessel's so the
-    #: total stays the 0D model's. Rigid, the column from the root to the outlet plug (fitted inertance
-    #: 8.6e5 Pa s^2/m^3) raised the normal LV 50-80 mmHg above its aorta in the acceleration and made a
-    #: 249 mmHg water-hammer at the aortic closure
+    #: total stays the 0D model's (of its 1.55 in all; a Case's own total scales it). Rigid, the column
+    #: from the root to the outlet plug (fitted inertance 8.6e5 Pa s^2/m^3) raised the normal LV 50-80
+    #: mmHg above its aorta in the acceleration and made a 249 mmHg water-hammer at the aortic closure
     aorta_compliance_mL_per_mmHg: float = 0.5
     #: the wall's viscous resistance in series with that compliance (mmHg s/mL)
     aorta_wall_resistance_mmHg_s_per_mL: float = 0.0
@@ -416,7 +417,9 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
 
     # ---- 0D ends (body forces, before the direct forcing) -----------------------------------------
     specs = plug_specs(heart, p.vein_tube_mm)
-    c_ao = p.aorta_compliance_mL_per_mmHg
+    # the aorta's share of the arterial compliance, kept when the Case sets its own total
+    c_ao = (p.aorta_compliance_mL_per_mmHg * circ.arterial_compliance_mL_per_mmHg
+            / ModelParams().arterial_compliance_mL_per_mmHg)
     wk = Windkessel(circ.characteristic_impedance_mmHg_s_per_mL * MMHG * 1e6,
                     (circ.arterial_compliance_mL_per_mmHg - c_ao) * 1e-6 / MMHG,
                     circ.systemic_resistance_mmHg_s_per_mL * MMHG * 1e6, p0_Pa=80.0 * MMHG)

@@ -84,3 +84,20 @@ def test_bad_inputs_and_divergence():
         run_heart(Case(severity="normal"), beats=0.02, params=big, chunk_s=0.005)
     assert exc.value.cause in ("nan", "cfl", "energy", "inverted")
     assert math.isfinite(exc.value.time_s)
+
+
+def test_aortic_compliance_is_a_share_of_the_cases_arterial_compliance():
+    """The aorta's 0.5 mL/mmHg is its share of the 0D model's 1.55; a Case with its own (stiffer) total
+    keeps the share and the Windkessel the rest, so the total is the Case's."""
+    from solver.coupling.heart_scene import build_heart_scene
+
+    ml_per_mmhg = 1e-6 / MMHG
+    sc = build_heart_scene(Case(severity="normal", systemic_compliance_mL_per_mmHg=0.31), PARAMS)
+    assert sc.aortic_wall is not None
+    c_wall, c_wk = sc.aortic_wall.C / ml_per_mmhg, sc.windkessel.C / ml_per_mmhg
+    assert c_wall + c_wk == pytest.approx(0.31, rel=1e-12)
+    assert c_wall == pytest.approx(0.31 * 0.5 / 1.55, rel=1e-12)
+    assert sc.aortic_wall.wall_pressure_Pa == pytest.approx(80.0 * MMHG, rel=1e-12)
+    rigid = build_heart_scene(Case(severity="normal"), HeartSceneParameters(spacing_mm=3.0,
+                                                                            aorta_compliance_mL_per_mmHg=0.0))
+    assert rigid.aortic_wall is None and rigid.windkessel.C / ml_per_mmhg == pytest.approx(1.55, rel=1e-12)
