@@ -276,7 +276,7 @@ class FluidSolver:
                 target[...] = arr
         bfill.apply(self._fill_corrected)
         if project:
-            self._project(1.0, 0.0)
+            self._project(1.0, 0.0, sinks=False)  # an initial field: the volume sinks' state untouched
             self._p[...] = 0.0
         self._update_stats()
 
@@ -320,7 +320,9 @@ class FluidSolver:
     def add_volume_sink(self, sink: CompliantRegion) -> None:
         """Register a volume sink coupled implicitly in every projection (a compliant wall:
         :class:`solver.fluid.compliance.CompliantRegion`); it solves its Poisson problem once here.
-        The projected velocity then has ``div u = -Q w`` over the sink's cells."""
+        The projected velocity then has ``div u = -Q w`` over the sink's cells (:meth:`set_velocity`'s
+        projection leaves the sinks alone). Several sinks are coupled one after another, each exactly
+        given those before it, not jointly."""
         from solver.fluid.compliance import CompliantRegion
 
         if not isinstance(sink, CompliantRegion):
@@ -414,12 +416,12 @@ class FluidSolver:
             old *= beta * coef
             np.add(row, old, out=row)
 
-    def _project(self, adt: float, beta: float) -> None:
+    def _project(self, adt: float, beta: float, sinks: bool = True) -> None:
         nx, ny, nz = self._n
         rdx, rdy, rdz = self._rd
         K.divergence(self._u, self._v, self._w, self.poisson.rhs, nx, ny, nz, rdx, rdy, rdz, 1.0 / adt)
         sol = self.poisson.solve()
-        for sink in self._sinks:
+        for sink in self._sinks if sinks else ():
             sink.project(sol, self._p, adt)
         K.copy_to_interior(sol, self._phi)
         bfill.apply(self._fill_phi)

@@ -128,3 +128,14 @@ def test_state_round_trip_and_bad_input():
         closed.add_volume_sink(CompliantRegion(mask, 1e-9, RHO))
     with pytest.raises(InputError, match="explicit"):
         _fluid("crank_nicolson").add_volume_sink(CompliantRegion(mask, 1e-9, RHO))
+
+
+def test_setting_an_initial_field_leaves_the_wall_alone():
+    """set_velocity's projection makes the field divergence-free without charging or draining the wall."""
+    fluid = _fluid()
+    sink = CompliantRegion(_ball(fluid), 1e-9, RHO, p0_Pa=1000.0)
+    fluid.add_volume_sink(sink)
+    v0 = sink.volume_m3
+    fluid.set_velocity(u=lambda x, y, z: np.sin(2 * np.pi * z / (N[2] * H)))
+    assert sink.volume_m3 == v0 and sink.flow_m3_per_s == 0.0
+    assert np.abs(_divergence(fluid)).max() < 1e-9
