@@ -284,9 +284,10 @@ def _compliant_aorta(heart: LeftHeart, box: Box, lumen: np.ndarray) -> np.ndarra
     cl = heart.aorta_centreline
     hp = heart.params
     s_stj = cl.arc_length[0] + 1e-3 * (hp.sinus_height_mm + hp.lvot_length_mm)
-    XC = np.stack(np.meshgrid(*(box.centres(a) for a in range(3)), indexing="ij"), axis=-1)
     idx = np.flatnonzero(lumen.ravel())
-    _, near = cKDTree(cl.points).query(XC.reshape(-1, 3)[idx])
+    ijk = np.unravel_index(idx, box.cells)
+    centres = np.stack([box.centres(a)[ijk[a]] for a in range(3)], axis=-1)  # the lumen's cells only
+    _, near = cKDTree(cl.points).query(centres)
     keep = (cl.arc_length[near] >= s_stj) & (cl.segment[near] <= 1)
     mask = np.zeros(box.cells, dtype=bool)
     mask.reshape(-1)[idx[keep]] = True

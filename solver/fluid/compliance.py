@@ -53,8 +53,9 @@ class CompliantRegion:
     pressure, ``p0_Pa`` the wall's pressure at the start (``V = C (p0 - p_ref)``), ``density`` the
     blood's (kg/m^3: the solver's pressure is kinematic). Register with
     :meth:`FluidSolver.add_volume_sink`. Attributes after each projection: ``flow_m3_per_s`` (Q, into
-    the wall positive), ``volume_m3`` (V), ``pressure_Pa`` (the blood's mean over the region);
-    ``wall_pressure_Pa`` the wall's ``p_ref + V / C``.
+    the wall positive), ``volume_m3`` (V); ``wall_pressure_Pa`` the wall's ``p_ref + V / C`` and
+    ``pressure_Pa`` the blood's mean over the region, ``p_ref + V / C + R Q`` (the coupling makes them
+    equal).
     """
 
     def __init__(self, mask: np.ndarray, compliance_m3_per_Pa: float, density: float,
@@ -78,7 +79,6 @@ class CompliantRegion:
         self.rho, self.p_ref = float(density), float(p_ref_Pa)
         self.volume_m3 = self.C * (float(p0_Pa) - self.p_ref)
         self.flow_m3_per_s = 0.0
-        self.pressure_Pa = float(p0_Pa)
         self._psi: np.ndarray | None = None
         self._cells = np.flatnonzero(m.ravel())
         self._n = len(self._cells)
@@ -87,6 +87,10 @@ class CompliantRegion:
     @property
     def wall_pressure_Pa(self) -> float:
         return self.p_ref + self.volume_m3 / self.C
+
+    @property
+    def pressure_Pa(self) -> float:
+        return self.wall_pressure_Pa + self.R * self.flow_m3_per_s
 
     # ---- set-up (FluidSolver.add_volume_sink) --------------------------------------------------
     def bind(self, fluid: FluidSolver) -> None:
@@ -134,23 +138,20 @@ class CompliantRegion:
         phi += self._work
         self.volume_m3 += adt * q
         self.flow_m3_per_s = q
-        self.pressure_Pa = a + b * q
 
     # ---- checkpoints ---------------------------------------------------------------------------
     def state(self) -> dict[str, float]:
-        return {"volume_m3": self.volume_m3, "flow_m3_per_s": self.flow_m3_per_s,
-                "pressure_Pa": self.pressure_Pa}
+        return {"volume_m3": self.volume_m3, "flow_m3_per_s": self.flow_m3_per_s}
 
     def restore(self, st: dict[str, float]) -> None:
         try:
-            vals = {k: float(st[k]) for k in ("volume_m3", "flow_m3_per_s", "pressure_Pa")}
+            v, q = (float(st[k]) for k in ("volume_m3", "flow_m3_per_s"))
         except (KeyError, TypeError, ValueError):
-            raise InputError("The compliant region's state needs volume_m3, flow_m3_per_s and pressure_Pa.",
+            raise InputError("The compliant region's state needs volume_m3 and flow_m3_per_s.",
                              field="state") from None
-        if not all(math.isfinite(v) for v in vals.values()):
+        if not (math.isfinite(v) and math.isfinite(q)):
             raise InputError("The compliant region's state is not finite.", field="state")
-        self.volume_m3, self.flow_m3_per_s, self.pressure_Pa = (vals["volume_m3"], vals["flow_m3_per_s"],
-                                                                vals["pressure_Pa"])
+        self.volume_m3, self.flow_m3_per_s = v, q
 
 
 __all__ = ["CompliantRegion"]

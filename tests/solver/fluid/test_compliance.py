@@ -60,6 +60,7 @@ def test_sink_sets_the_divergence_the_volume_balance_and_the_wall_law():
         assert np.abs(div[~mask]).max() < 1e-9 * abs(q) / (mask.sum() * H ** 3)
         p = RHO * float(fluid.p[mask].mean())
         assert p == pytest.approx(sink.wall_pressure_Pa + sink.R * q, rel=1e-9, abs=1e-9)
+        assert sink.pressure_Pa == pytest.approx(p, rel=1e-9, abs=1e-9)
     # the blood that left the box is the wall's volume change (the last substep's flux: the face
     # velocity is piecewise constant over the RK3 substeps, so compare the totals loosely)
     assert outflow == pytest.approx(v0 - sink.volume_m3, rel=0.05)
