@@ -40,6 +40,14 @@ CancelFn = Callable[[], bool]
 RESOLUTIONS_MM = {"3d-coarse": 2.5, "3d-medium": 2.0}
 #: Beats run from rest; the first is discarded by the metrics.
 BEATS = 2
+#: The aortic side built this many cells wider in radius than the anatomy asks
+#: (:attr:`solver.coupling.heart_scene.HeartSceneParameters.aortic_hydraulic_offset_cells`). At 2.5 mm
+#: the blood's axial velocity 6 mm below the annulus (normal case, ejecting at 380 mL/s) fell from its
+#: core value to zero over the last 1.6 cells before the wall markers: a displacement thickness of about
+#: 0.9 cells, against about 0.1 for the physical boundary layer there, so the lumen and the open
+#: orifice the blood saw were about 0.8 of the radius built. 0.6 is the most the default anatomy takes
+#: at 2.5 mm before the root meets the atrium.
+HYDRAULIC_OFFSET_CELLS = 0.6
 
 MODEL_NAME = ("left heart, 3D FSEI (monodomain EP, Nash-Panfilov tension, Guccione myocardium immersed "
               "in the blood (Peskin type), rigid LA / base, a rigid aorta with its compliance as a sink "
@@ -65,7 +73,8 @@ def run_heart_level(case: Case, fidelity: str, spacing_mm: float, progress: Prog
         Path(checkpoint_path).parent.mkdir(parents=True, exist_ok=True)
     period_s = 60.0 / case.heart_rate_bpm
     snapshot = HeartSnapshot(t_from_s=(beats - 1) * period_s)  # the kept (last) beat
-    run = run_heart(case, beats=float(beats), params=HeartSceneParameters(spacing_mm=spacing_mm),
+    run = run_heart(case, beats=float(beats), params=HeartSceneParameters(spacing_mm=spacing_mm,
+                                                                        aortic_hydraulic_offset_cells=HYDRAULIC_OFFSET_CELLS),
                     progress=progress, should_cancel=should_cancel, checkpoint_path=checkpoint_path,
                     observers=[snapshot])
     series = run.series()

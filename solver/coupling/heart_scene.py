@@ -38,7 +38,7 @@ advection of the fluid core at these coarse grids.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -56,7 +56,7 @@ from solver.electrophysiology.tension import NashPanfilovParams
 from solver.errors import InputError
 from solver.fluid import FluidParameters, FluidSolver, TimeStepping
 from solver.fluid.compliance import CompliantRegion
-from solver.geometry.left_heart import LeftHeart, LeftHeartParameters, left_heart
+from solver.geometry.left_heart import BASE_RIM_MM, LeftHeart, LeftHeartParameters, left_heart
 from solver.geometry.veins import plug_specs, vein_tubes
 from solver.grid import Box
 from solver.grid.boundary import Open
@@ -163,6 +163,12 @@ class HeartSceneParameters:
     #: 14.5 mL/s over 20 ms of systole at 1 and 15 at 0.5 (four times the markers, the step 1.5-1.9x
     #: dearer, bench_fsei): so the cell's mesh
     aorta_mesh_ratio: float | None = 1.0
+    #: the aortic side (LVOT, root, cusps, aorta) built this many cells wider in radius than
+    #: ``geometry`` says, and the calcified band's free orifice as much wider, so that the lumen the
+    #: blood sees through the direct forcing's diffuse layer is the one asked for (built_geometry,
+    #: built_blocked_fraction; 0: as ``geometry`` says; the heart levels' value and its measurement:
+    #: solver.coupling.heart_level.HYDRAULIC_OFFSET_CELLS)
+    aortic_hydraulic_offset_cells: float = 0.0
     geometry: LeftHeartParameters = field(default_factory=LeftHeartParameters)
 
     def __post_init__(self) -> None:
@@ -193,6 +199,12 @@ class HeartSceneParameters:
         if not (isinstance(c, (int, float)) and 0.0 <= c <= 3.0):
             raise InputError("aortic_open_clearance_cells must be between 0 and 3.",
                              field="aortic_open_clearance_cells")
+        o = self.aortic_hydraulic_offset_cells
+        if not (isinstance(o, (int, float)) and 0.0 <= o <= 2.0):
+            raise InputError("aortic_hydraulic_offset_cells must be between 0 and 2.",
+                             field="aortic_hydraulic_offset_cells")
+        if o > 0.0:
+            built_geometry(self)  # the wider aortic side must still fit (names the geometry's field)
         if not (isinstance(self.tissue_drag, (int, float)) and 0.0 <= self.tissue_drag < 1.0):
             raise InputError("tissue_drag must be in [0, 1).", field="tissue_drag")
         c_ao = self.aorta_compliance_mL_per_mmHg
@@ -349,10 +361,36 @@ def _sensors(heart: LeftHeart, box: Box, lumens: dict[str, np.ndarray], shell: W
     return sensors
 
 
+def built_geometry(p: HeartSceneParameters) -> LeftHeartParameters:
+    """``p.geometry`` with the aortic side ``p.aortic_hydraulic_offset_cells`` cells wider in radius (the
+    annulus, the sinotubular junction and the descending aorta), its centre moved towards the LV axis
+    only as far as keeps the base's rim round it (:data:`solver.geometry.left_heart.BASE_RIM_MM`)."""
+    g = p.geometry
+    d = p.aortic_hydraulic_offset_cells * p.spacing_mm
+    if d == 0.0:
+        return g
+    r = 0.5 * g.aortic_diameter_mm + d
+    return replace(g, aortic_diameter_mm=2.0 * r, stj_diameter_mm=g.stj_diameter_mm + 2.0 * d,
+                   descending_diameter_mm=g.descending_diameter_mm + 2.0 * d,
+                   aortic_offset_mm=min(g.aortic_offset_mm, g.lv_base_radius_mm - BASE_RIM_MM - r))
+
+
+def built_blocked_fraction(p: HeartSceneParameters, blocked: float) -> float:
+    """The calcified band's blocked fraction of the built annulus whose free orifice is the asked one's
+    (``1 - blocked`` of the asked annulus) with its radius ``p.aortic_hydraulic_offset_cells`` cells
+    wider, as the built annulus is."""
+    d = p.aortic_hydraulic_offset_cells * p.spacing_mm
+    if d == 0.0 or blocked <= 0.0:
+        return blocked
+    r = 0.5 * p.geometry.aortic_diameter_mm
+    return 1.0 - ((math.sqrt(1.0 - blocked) * r + d) / (r + d)) ** 2
+
+
 def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) -> HeartScene:
     """Assemble the coupled scene for ``case`` at rest (t = 0, the start of the Bachmann stimulus)."""
     p = params if params is not None else HeartSceneParameters()
-    heart = left_heart(p.geometry, spacing_mm=p.spacing_mm)
+    geom = built_geometry(p)
+    heart = left_heart(geom, spacing_mm=p.spacing_mm)
     box = _box(heart, p.spacing_mm)
     circ = ModelParams().with_case(case)
     period = 60.0 / case.heart_rate_bpm
@@ -384,13 +422,13 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
                                              density_kg_per_m3=RHO_BLOOD),
                         stepping, threads=p.threads, planner_effort="FFTW_ESTIMATE")
     # ---- rigid walls and valves (direct forcing), the fluid held behind them -----------------------
-    walls_heart = heart if p.wall_mesh_mm is None else left_heart(p.geometry, spacing_mm=p.wall_mesh_mm)
+    walls_heart = heart if p.wall_mesh_mm is None else left_heart(geom, spacing_mm=p.wall_mesh_mm)
     la = walls_heart.la_endocardium
     meshes: dict[float, LeftHeart] = {1.0: walls_heart}
 
     def walls_at(ratio: float) -> LeftHeart:
         if ratio not in meshes:
-            meshes[ratio] = left_heart(p.geometry, spacing_mm=ratio * p.spacing_mm)
+            meshes[ratio] = left_heart(geom, spacing_mm=ratio * p.spacing_mm)
         return meshes[ratio]
 
     base_mesh = _base_faces(walls_at(p.pressure_wall_mesh_ratio))
@@ -449,7 +487,8 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
                              outer=p.shell_inner_cells)
         fluid.add_forcing(WallShell(box, channel | shell.cells, fraction=p.channel_damping, exclude=shell))
     valves = HeartValves(heart, case, box, RHO_BLOOD,
-                         aortic_open_clearance_cells=p.aortic_open_clearance_cells)
+                         aortic_open_clearance_cells=p.aortic_open_clearance_cells,
+                         blocked_fraction=built_blocked_fraction(p, case.resolved_blocked_fraction))
     ib = ImmersedBoundary(box, [*rigid, *valves.bodies], iterations=p.ib_iterations,
                           density_kg_per_m3=RHO_BLOOD)
     ib.attach(fluid, scheme="predictor")

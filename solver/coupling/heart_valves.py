@@ -129,7 +129,8 @@ class HeartValves:
                  added_mass_factor: float = ADDED_MASS_FACTOR, damping_ratio: float = DAMPING_RATIO,
                  added_damping_velocity: float = ADDED_DAMPING_VELOCITY,
                  material: MembraneMaterial | None = None, aortic_open_scale: float = 1.0,
-                 aortic_open_clearance_cells: float = 0.0, q0: Any = None, time_s: float = 0.0):
+                 aortic_open_clearance_cells: float = 0.0, blocked_fraction: float | None = None,
+                 q0: Any = None, time_s: float = 0.0):
         if not (math.isfinite(fluid_density) and fluid_density > 0.0):
             raise InputError("fluid_density must be > 0.", field="fluid_density")
         for name, val in (("mitral_opening_pressure_mmHg", mitral_opening_pressure_mmHg),
@@ -159,8 +160,9 @@ class HeartValves:
                                        **common)  # type: ignore[arg-type]
             meshes.append(lf.mesh.with_nodes(closed))
             cusps.append(Cusp(closed, opened, lf.mesh.faces, props, q0=q_init[len(cusps)], time_s=time_s))
-        self.aortic_leaflets = aortic_cusps(heart, case.resolved_blocked_fraction)
-        aortic = aortic_configurations(heart, case.resolved_blocked_fraction, self.aortic_leaflets)
+        blocked = case.resolved_blocked_fraction if blocked_fraction is None else float(blocked_fraction)
+        self.aortic_leaflets = aortic_cusps(heart, blocked)
+        aortic = aortic_configurations(heart, blocked, self.aortic_leaflets)
         #: the aortic cusps' open end, as a fraction of the valve level's open configuration
         self.aortic_open_scale = (_clear_scale(heart, aortic, aortic_open_scale, h, c) if c > 0.0
                                   else float(aortic_open_scale))

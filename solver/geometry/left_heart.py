@@ -69,6 +69,10 @@ if TYPE_CHECKING:
     from solver.electrophysiology.meshes import SimplexMesh
 
 
+#: the least rim (mm) of the LV base left around each orifice
+BASE_RIM_MM = 1.0
+
+
 @dataclass(frozen=True)
 class LeftHeartParameters:
     """Every dimension of the left heart (mm, degrees). Defaults: the paper's orifices (mitral 24 mm,
@@ -284,7 +288,7 @@ class LeftHeartParameters:
         self._validate_box(root)
 
     def _validate_base(self, r_m: float, root: AorticRootParameters) -> None:
-        gap = 1.0
+        gap = BASE_RIM_MM
         R_b = self.lv_base_radius_mm
         b = math.radians(self.mitral_aortic_angle_deg)
         phi = np.linspace(0.0, 2 * math.pi, 181)

@@ -11,7 +11,7 @@ import pytest
 
 from solver.case import Case
 from solver.coupling.heart_run import SERIES, run_heart
-from solver.coupling.heart_scene import MMHG, HeartSceneParameters
+from solver.coupling.heart_scene import MMHG, HeartSceneParameters, built_blocked_fraction, built_geometry
 from solver.errors import InputError, SolverDiverged
 
 PARAMS = HeartSceneParameters(spacing_mm=3.0)
@@ -73,7 +73,8 @@ def test_bad_inputs_and_divergence():
                 {"apex_tether_mm": 100.0}, {"apex_tether_N_per_m": -5.0}, {"lv_k_ta_kPa": 0.0},
                 {"vein_resistance_scale": 0.0}, {"tissue_drag": 1.0}, {"tension_length_beta": 30.0},
                 {"aortic_open_clearance_cells": -0.5}, {"aorta_compliance_mL_per_mmHg": 1.5},
-                {"aorta_compliance_mL_per_mmHg": -0.1}, {"aorta_wall_resistance_mmHg_s_per_mL": -1.0}):
+                {"aorta_compliance_mL_per_mmHg": -0.1}, {"aorta_wall_resistance_mmHg_s_per_mL": -1.0},
+                {"aortic_hydraulic_offset_cells": -0.1}, {"aortic_hydraulic_offset_cells": 2.5}):
         with pytest.raises(InputError) as err:
             HeartSceneParameters(**bad)  # type: ignore[arg-type]
         assert err.value.field == next(iter(bad)), bad
@@ -101,3 +102,27 @@ def test_aortic_compliance_is_a_share_of_the_cases_arterial_compliance():
     rigid = build_heart_scene(Case(severity="normal"), HeartSceneParameters(spacing_mm=3.0,
                                                                             aorta_compliance_mL_per_mmHg=0.0))
     assert rigid.aortic_wall is None and rigid.windkessel.C / ml_per_mmhg == pytest.approx(1.55, rel=1e-12)
+
+
+def test_the_hydraulic_offset_widens_the_aortic_side_and_its_free_orifice():
+    from solver.geometry.left_heart import BASE_RIM_MM, left_heart
+
+    p = HeartSceneParameters(spacing_mm=2.5, aortic_hydraulic_offset_cells=0.6)
+    g0, g = p.geometry, built_geometry(p)
+    assert built_geometry(HeartSceneParameters(spacing_mm=2.5)) == g0
+    for name in ("aortic_diameter_mm", "stj_diameter_mm", "descending_diameter_mm"):
+        assert getattr(g, name) == pytest.approx(getattr(g0, name) + 3.0), name
+    # the root moved in only as far as the base's rim needs, and the wider heart is built
+    rim = g0.lv_base_radius_mm - BASE_RIM_MM
+    assert g.aortic_offset_mm + 0.5 * g.aortic_diameter_mm == pytest.approx(rim)
+    assert g.aortic_offset_mm < g0.aortic_offset_mm
+    left_heart(g, spacing_mm=2.5)
+    # the band's free orifice is the asked one's, its radius as much wider as the annulus
+    r0, r = 0.5 * g0.aortic_diameter_mm, 0.5 * g.aortic_diameter_mm
+    assert built_blocked_fraction(p, 0.0) == 0.0
+    prev = 0.0
+    for b in (0.3, 0.55, 0.8):
+        bb = built_blocked_fraction(p, b)
+        assert math.sqrt(1.0 - bb) * r == pytest.approx(math.sqrt(1.0 - b) * r0 + 1.5)
+        assert prev < bb < b
+        prev = bb

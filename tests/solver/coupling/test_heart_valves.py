@@ -159,6 +159,10 @@ def test_bodies_and_band(heart, box):
         v.update(1e-3, [np.zeros((1, 3))] * 5)
     with pytest.raises(InputError):
         HeartValves(heart, Case(), box, q0=[0.0, 0.0])
+    # an explicit blocked fraction (the scene's for its wider built annulus) replaces the Case's
+    less = HeartValves(heart, Case(severity="moderate"), box, blocked_fraction=0.45)
+    for a, b in zip(less.aortic_leaflets, v.aortic_leaflets, strict=True):
+        assert a.band_t < b.band_t
 
 
 def test_smoke_3d_forward_push_opens_mitral(heart):
