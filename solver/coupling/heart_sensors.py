@@ -28,7 +28,7 @@ from solver.geometry.winding import close_loops, winding_number
 from solver.grid.box import Box
 
 
-def _trilinear(box: Box, name: str, points: np.ndarray) -> sp.csr_matrix:
+def trilinear(box: Box, name: str, points: np.ndarray) -> sp.csr_matrix:
     """(P, padded size) matrix of trilinear weights of field ``name`` ("u", "v", "w", "p") at ``points``."""
     shape = box.padded_shape
     idx = []
@@ -71,7 +71,7 @@ class PointProbes:
             raise InputError("points_m must be (P, 3).", field="points_m")
         _inside_box(box, pts, "points_m")
         self.points_m = pts
-        self._S = _trilinear(box, "p", pts) * float(density_kg_per_m3)
+        self._S = trilinear(box, "p", pts) * float(density_kg_per_m3)
 
     def pressures(self, fluid: FluidSolver) -> np.ndarray:
         return np.asarray(self._S @ fluid.padded["p"].reshape(-1))
@@ -117,7 +117,7 @@ class DiscFlux:
         pts, w = disc_points(c, self.normal, radius_m, min(box.spacing))
         _inside_box(box, pts, "centre_m")
         self.points_m = pts
-        self._rows = [sp.csr_matrix((w * self.normal[k])[None, :]) @ _trilinear(box, f, pts)
+        self._rows = [sp.csr_matrix((w * self.normal[k])[None, :]) @ trilinear(box, f, pts)
                       for k, f in enumerate("uvw")]
 
     def flux(self, fluid: FluidSolver) -> float:

@@ -51,7 +51,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from solver.coupling.heart_scene import RHO_BLOOD
-from solver.coupling.heart_sensors import _trilinear
+from solver.coupling.heart_sensors import trilinear
 from solver.errors import InputError
 from solver.fluid import FluidSolver
 from solver.ib.loads import LoadEvaluator
@@ -176,8 +176,8 @@ class HeartSnapshot:
         h = float(min(box.spacing)) if self.plane_spacing_mm is None else 1e-3 * self.plane_spacing_mm
         self.plane = symmetry_plane(sc.heart, box, h)
         pts = self.plane["points_m"]
-        self._Mp = _trilinear(box, "p", pts) * RHO_BLOOD
-        self._Mu = [_trilinear(box, f, pts) for f in "uvw"]
+        self._Mp = trilinear(box, "p", pts) * RHO_BLOOD
+        self._Mu = [trilinear(box, f, pts) for f in "uvw"]
         m = sc.sensors["masks"]
         lumen = m["la"] | m["lv"] | m["aorta"]
         ijk = np.floor((pts - np.asarray(box.origin)) / np.asarray(box.spacing)).astype(np.int64)
