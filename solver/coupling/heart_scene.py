@@ -350,7 +350,7 @@ def _sensors(heart: LeftHeart, box: Box, lumens: dict[str, np.ndarray], shell: W
     s_stj = cl.arc_length[0] + 1e-3 * (hp.sinus_height_mm + hp.lvot_length_mm)
     root = cl.segment == 0
     near = root & (cl.arc_length <= s_stj)
-    XC = np.stack(np.meshgrid(*(box.centres(a) for a in range(3)), indexing="ij"), axis=-1)
+    XC = box.cell_centre_points()
     jet = np.zeros(box.cells, dtype=bool)
     for k in np.nonzero(near)[0]:
         d = XC - cl.points[k]

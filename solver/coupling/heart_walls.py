@@ -77,7 +77,7 @@ def shell_mask(box: Box, surfaces: Sequence[tuple[np.ndarray, np.ndarray]], free
         raise InputError("free must be a mask of the box's cells.", field="free")
     h = min(box.spacing)
     pts = np.concatenate([_surface_samples(n, f) for n, f in surfaces])
-    XC = np.stack(np.meshgrid(*(box.centres(a) for a in range(3)), indexing="ij"), axis=-1).reshape(-1, 3)
+    XC = box.cell_centre_points().reshape(-1, 3)
     d, _ = cKDTree(pts).query(XC, distance_upper_bound=outer * h)
     shell = (d > inner * h) & (d <= outer * h)
     if len(moving_nodes):
@@ -142,7 +142,7 @@ def open_end(box: Box, centre_m: np.ndarray, outward: np.ndarray, radius_m: floa
     h = min(box.spacing)
     n = np.asarray(outward, dtype=float)
     n = n / np.linalg.norm(n)
-    XC = np.stack(np.meshgrid(*(box.centres(a) for a in range(3)), indexing="ij"), axis=-1)
+    XC = box.cell_centre_points()
     d = XC - np.asarray(centre_m, dtype=float)
     along = d @ n
     radial = np.linalg.norm(d - along[..., None] * n, axis=-1)

@@ -88,7 +88,7 @@ def inflow_mask(scene: RootScene, fluid: FluidSolver) -> np.ndarray:
 def inside_root(scene: RootScene) -> np.ndarray:
     """Cell centres inside the root's wall (boolean, the box's cells)."""
     box, root = scene.box, scene.root
-    XC, YC, ZC = np.meshgrid(*(box.centres(a) for a in range(3)), indexing="ij")
+    XC, YC, ZC = np.moveaxis(box.cell_centre_points(), -1, 0)
     return np.hypot(XC, YC) < root.wall_radius_m(np.arctan2(YC, XC), np.clip(ZC, scene.z0, scene.z1))
 
 
@@ -132,7 +132,7 @@ class Probes:
 
 def probes(scene: RootScene) -> Probes:
     box = scene.box
-    XC, YC, ZC = np.meshgrid(*(box.centres(a) for a in range(3)), indexing="ij")
+    XC, YC, ZC = np.moveaxis(box.cell_centre_points(), -1, 0)
     z_stj = 1e-3 * scene.root.sinus_height_mm
     jet_region = (np.hypot(XC, YC) < scene.annulus_radius_m) & (ZC >= 0.0) & (ZC <= z_stj)
     return Probes(jet_region, np.array([0.0, 0.0, 0.5 * scene.z0]),

@@ -106,6 +106,10 @@ class Box:
         n, h = self.cells[axis], self.spacing[axis]
         return self.origin[axis] + (np.arange(n) + 0.5) * h
 
+    def cell_centre_points(self) -> np.ndarray:
+        """Every cell centre, ``(n_x, n_y, n_z, 3)`` (m)."""
+        return np.stack(np.meshgrid(*(self.centres(a) for a in range(3)), indexing="ij"), axis=-1)
+
     def face_coordinates(self, axis: int) -> np.ndarray:
         """Face coordinates along ``axis`` (length n + 1, both boundary faces included)."""
         n, h = self.cells[axis], self.spacing[axis]

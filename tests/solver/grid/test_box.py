@@ -17,6 +17,9 @@ def test_staggered_coordinates_follow_the_storage_convention():
     assert box.coordinates("v")[1].size == 3 and box.coordinates("w")[2].size == 6
     assert np.allclose(box.padded_coordinates("p", 0), 1.0 + 0.5 * (np.arange(6) - 0.5))
     assert np.allclose(box.padded_coordinates("u", 0), 1.0 + 0.5 * np.arange(6))
+    pts = box.cell_centre_points()
+    assert pts.shape == (4, 2, 5, 3)
+    assert np.allclose(pts[3, 1, 0], [1.0 + 0.5 * 3.5, 0.75, -0.5])
 
 
 def test_pressure_kinds():
