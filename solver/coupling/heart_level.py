@@ -41,12 +41,14 @@ RESOLUTIONS_MM = {"3d-coarse": 2.5, "3d-medium": 2.0}
 #: Beats run from rest; the first is discarded by the metrics.
 BEATS = 2
 #: The aortic side built this many cells wider in radius than the anatomy asks
-#: (:attr:`solver.coupling.heart_scene.HeartSceneParameters.aortic_hydraulic_offset_cells`). At 2.5 mm
-#: the blood's axial velocity 6 mm below the annulus (normal case, ejecting at 380 mL/s) fell from its
-#: core value to zero over the last 1.6 cells before the wall markers: a displacement thickness of about
-#: 0.9 cells, against about 0.1 for the physical boundary layer there, so the lumen and the open
-#: orifice the blood saw were about 0.8 of the radius built. 0.6 is the most the default anatomy takes
-#: at 2.5 mm before the root meets the atrium.
+#: (:attr:`solver.coupling.heart_scene.HeartSceneParameters.aortic_hydraulic_offset_cells`).
+#: ``benchmarks/heart_lumen_profile.py`` (normal case from rest to its peak ejection at 0.29 s, 2.5 mm):
+#: 6 mm below the annulus the plug that carries the flux at the core velocity had a radius 0.83 cells
+#: short of the wall markers' (7.9 of 10 mm; the real boundary layer there is about 0.1 cells), so the
+#: lumen the blood saw was 0.8 of the radius built; built 0.6 cells wider the plug's radius was 9.3 mm
+#: (0.93 of the asked 10; the deficit 0.88 cells) and the peak flow rose from 459 to 689 mL/s, the
+#: vena contracta's flux over the peak velocity from 0.98 to 1.59 cm^2. 0.6 is the most the default
+#: anatomy takes at 2.5 mm before the root meets the atrium.
 HYDRAULIC_OFFSET_CELLS = 0.6
 
 MODEL_NAME = ("left heart, 3D FSEI (monodomain EP, Nash-Panfilov tension, Guccione myocardium immersed "
