@@ -241,6 +241,8 @@ class HeartScene:
     windkessel: Windkessel
     sensors: dict[str, Any]
     rigid: list[RigidBody]
+    #: the aorta's wall among ``rigid`` (the snapshot's WSS surface)
+    aorta: RigidBody
     #: the ascending aorta's and arch's compliance (None: rigid)
     aortic_wall: CompliantRegion | None = None
 
@@ -435,7 +437,8 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
     ao_ratio = p.pressure_wall_mesh_ratio if p.aorta_mesh_ratio is None else p.aorta_mesh_ratio
     aorta_mesh = walls_at(ao_ratio).aorta
     tubes = vein_tubes(walls_heart, p.vein_tube_mm)
-    rigid = [RigidBody(base_mesh), RigidBody(la), RigidBody(aorta_mesh)]
+    aorta_body = RigidBody(aorta_mesh)
+    rigid = [RigidBody(base_mesh), RigidBody(la), aorta_body]
     rigid += [RigidBody(t) for t in tubes]
     lumens = {"la": region_mask(box, la.nodes, la.faces),
               "aorta": region_mask(box, heart.aorta.nodes, heart.aorta.faces),
@@ -500,4 +503,4 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
     sensors = _sensors(heart, box, lumens, shell, dt_solid, period)
     return HeartScene(case=case, params=p, heart=heart, box=box, fluid=fluid, solid=solid,
                       myocardium=immersed, ep=ep, valves=valves, ib=ib, inlets=inlets, outlet=outlet,
-                      windkessel=wk, sensors=sensors, rigid=rigid, aortic_wall=aortic_wall)
+                      windkessel=wk, sensors=sensors, rigid=rigid, aorta=aorta_body, aortic_wall=aortic_wall)

@@ -14,7 +14,7 @@ first steps of the window). At that step, on the faces of the aorta wall and of 
 
     tau = 2 rho nu S,   WSS_s = || t_s - (t_s . n) n ||,   t_s = tau . (s n),   p_s = rho p(X + s d n)
 
-- aorta (the rigid wall ``scene.rigid[AORTA_BODY]``): the lumen side only (the side whose normal points
+- aorta (the rigid wall ``scene.aorta``): the lumen side only (the side whose normal points
   towards the nearest centreline sample); faces above the annulus (the aortic wall, not the LVOT collar)
   are the ``wall`` faces;
 - leaflets (``scene.valves.bodies``, in ``HeartValves.names`` order): both sides, as
@@ -59,8 +59,6 @@ from solver.ib.loads import LoadEvaluator
 if TYPE_CHECKING:
     from solver.coupling.heart_run import HeartRun
 
-#: Index of the aorta in ``HeartScene.rigid`` ([base, LA, aorta, 4 vein tubes], heart_scene).
-AORTA_BODY = 2
 #: Default potential snapshots, ms after the kept beat's His stimulus.
 POTENTIAL_AFTER_HIS_MS = (20.0, 60.0, 100.0, 200.0)
 
@@ -147,7 +145,7 @@ class HeartSnapshot:
         sc = run.scene
         self._run = run
         box = sc.box
-        aorta = sc.rigid[AORTA_BODY].mesh
+        aorta = sc.aorta.mesh
         self.aorta_nodes = np.asarray(aorta.nodes, dtype=float).copy()
         self.aorta_faces = np.asarray(aorta.faces, dtype=np.int64)
         Xa, Na, Aa = face_geometry(self.aorta_nodes, self.aorta_faces)
@@ -345,4 +343,4 @@ class HeartSnapshot:
         return {"peak": peak, "aorta": aorta, "leaflets": leaflets, "plane": plane, "potential": pot}
 
 
-__all__ = ["AORTA_BODY", "POTENTIAL_AFTER_HIS_MS", "HeartSnapshot", "face_geometry", "symmetry_plane"]
+__all__ = ["POTENTIAL_AFTER_HIS_MS", "HeartSnapshot", "face_geometry", "symmetry_plane"]
