@@ -82,6 +82,7 @@ def grade_all(metrics: dict[str, float]) -> dict[str, Any]:
     if svi is not None:
         out["low_flow"] = bool(svi < 35.0)
     if disagreeing:
+        why = "the most severe of theirs (no two agree)" if top == 1 else "the one most metrics give"
         out["note"] = (f"grades disagree: {', '.join(f'{k} says {per[k]}' for k in disagreeing)}; "
-                       f"the overall grade {overall} is the one most metrics give.")
+                       f"the overall grade {overall} is {why}.")
     return out

@@ -25,6 +25,11 @@ def test_disagreement_is_reported():
 def test_ties_go_to_the_more_severe_grade():
     g = grade_all({"jet_velocity_peak_m_per_s": 3.5, "ava_cm2": 0.8})
     assert g["overall"] == "severe"
+    # two or three metrics, each its own grade: the note must not claim a majority
+    assert "no two agree" in g["note"] and "most metrics give" not in g["note"]
+    g = grade_all({"jet_velocity_peak_m_per_s": 4.2, "tpd_mean_mmHg": 24.0, "ava_cm2": 1.6})
+    assert g["overall"] == "severe" and g["disagreeing"] == ["ava_cm2", "tpd_mean_mmHg"]
+    assert "no two agree" in g["note"] and "most metrics give" not in g["note"]
 
 
 def test_thresholds_are_the_cut_offs_grade_value_applies():
