@@ -196,7 +196,7 @@ def render(results: Path) -> str:
             conv = s.get("convergence", {})
             grades = ", ".join(f"{k}: {v}" for k, v in g.items() if isinstance(v, str))
             cost = (f", {conv['cpu_s_per_beat']:.0f} CPU-s per beat" if "cpu_s_per_beat" in conv else "")
-            lines += ["", f"- `{lv}`: {conv.get('kind', '')}. Grades: {grades or '—'}. "
+            lines += ["", f"- `{lv}`: {conv.get('kind', '')}. Grades: {grades.rstrip('.') or '—'}. "
                           f"{conv.get('fluid_steps', '?')} fluid steps{cost}; "
                           f"kept {s.get('generated_at', '?')}."]
         lines.append("")

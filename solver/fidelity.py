@@ -116,10 +116,11 @@ OUTPUTS_3D_HEART = frozenset({
 #: Registered but not offered to jobs (``available=False``) until a validation run has measured their cost and
 #: error (``make validate`` writes them): they run from the CLI and the tests.
 _HEART_LIMITS = (
-    "NOT YET VALIDATED (issue #8 open; not offered to jobs): at 2.5 mm the open aortic valve's orifice is "
-    "resolved by about 7 cells across and the cusps' diffuse forcing narrows it (the normal valve's "
-    "effective area about 1 cm^2, its jet too fast), and the severe jet (under 5 mm across) is not "
-    "resolved; the aorta's wall is rigid with its compliance as a sink over the lumen; the rigid LA, aorta "
+    "NOT YET VALIDATED (issue #8 open; not offered to jobs): at 2.5 mm the aortic side is built 0.6 cells "
+    "wider than asked against its diffuse walls, which still narrow it (the normal valve's effective area "
+    "1.6 cm^2), and the ejection is too short (no force-velocity relation in the active tension), so the "
+    "jets are too fast and every case is graded moderate or severe; the severe jet is barely resolved; "
+    "the aorta's wall is rigid with its compliance as a sink over the lumen; the rigid LA, aorta "
     "and base walls are diffuse immersed boundaries; "
     "the valve plane is fixed, the leaflets are reduced-order (one opening coordinate each); two beats "
     "from rest with the first discarded. See docs/left-heart.md and docs/validation-3d.md."
