@@ -75,8 +75,8 @@ def run_heart_level(case: Case, fidelity: str, spacing_mm: float, progress: Prog
         Path(checkpoint_path).parent.mkdir(parents=True, exist_ok=True)
     period_s = 60.0 / case.heart_rate_bpm
     snapshot = HeartSnapshot(t_from_s=(beats - 1) * period_s)  # the kept (last) beat
-    run = run_heart(case, beats=float(beats), params=HeartSceneParameters(spacing_mm=spacing_mm,
-                                                                        aortic_hydraulic_offset_cells=HYDRAULIC_OFFSET_CELLS),
+    params = HeartSceneParameters(spacing_mm=spacing_mm, aortic_hydraulic_offset_cells=HYDRAULIC_OFFSET_CELLS)
+    run = run_heart(case, beats=float(beats), params=params,
                     progress=progress, should_cancel=should_cancel, checkpoint_path=checkpoint_path,
                     observers=[snapshot])
     series = run.series()

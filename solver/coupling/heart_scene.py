@@ -171,6 +171,10 @@ class HeartSceneParameters:
     aortic_hydraulic_offset_cells: float = 0.0
     geometry: LeftHeartParameters = field(default_factory=LeftHeartParameters)
 
+    @property
+    def aortic_hydraulic_offset_mm(self) -> float:
+        return self.aortic_hydraulic_offset_cells * self.spacing_mm
+
     def __post_init__(self) -> None:
         if not (isinstance(self.spacing_mm, (int, float)) and 1.0 <= self.spacing_mm <= 5.0):
             raise InputError("spacing_mm must be between 1 and 5.", field="spacing_mm")
@@ -368,7 +372,7 @@ def built_geometry(p: HeartSceneParameters) -> LeftHeartParameters:
     annulus, the sinotubular junction and the descending aorta), its centre moved towards the LV axis
     only as far as keeps the base's rim round it (:data:`solver.geometry.left_heart.BASE_RIM_MM`)."""
     g = p.geometry
-    d = p.aortic_hydraulic_offset_cells * p.spacing_mm
+    d = p.aortic_hydraulic_offset_mm
     if d == 0.0:
         return g
     r = 0.5 * g.aortic_diameter_mm + d
@@ -381,7 +385,7 @@ def built_blocked_fraction(p: HeartSceneParameters, blocked: float) -> float:
     """The calcified band's blocked fraction of the built annulus whose free orifice is the asked one's
     (``1 - blocked`` of the asked annulus) with its radius ``p.aortic_hydraulic_offset_cells`` cells
     wider, as the built annulus is."""
-    d = p.aortic_hydraulic_offset_cells * p.spacing_mm
+    d = p.aortic_hydraulic_offset_mm
     if d == 0.0 or blocked <= 0.0:
         return blocked
     r = 0.5 * p.geometry.aortic_diameter_mm
