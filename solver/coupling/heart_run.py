@@ -131,6 +131,7 @@ class HeartRun:
         st: dict[str, np.ndarray] = {f"fluid_{n}": fl.padded[n].copy() for n in "uvwp"}
         st["fluid_clock"] = np.array([fl.time_s, float(fl.step_count), fl.dt_s])
         st["solid_x"], st["solid_v"] = sc.solid.x.copy(), sc.solid.v.copy()
+        st.update({f"myo_{k}": v for k, v in sc.myocardium.rate_state().items()})
         st.update({f"ep_{k}": v for k, v in sc.ep.state.items()})
         st.update({f"valves_{k}": v for k, v in sc.valves.state().items()})
         for k, end in enumerate(self._ends()):
@@ -161,6 +162,7 @@ class HeartRun:
             sc.aortic_wall.restore({k[5:]: float(v) for k, v in st.items() if k.startswith("wall_")})
         self.rec = {k: list(map(float, st[f"rec_{k}"])) for k in SERIES}
         sc.myocardium.sync()
+        sc.myocardium.restore_rate_state({k[4:]: v for k, v in st.items() if k.startswith("myo_")})
         sc.myocardium.set_tension(sc.ep.tension_kPa()["lv"])
         for ob in self.observers:
             ob.restore({k: v for k, v in st.items() if k.startswith(ob.prefix)})

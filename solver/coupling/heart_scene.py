@@ -134,12 +134,22 @@ class HeartSceneParameters:
     #: its value. Without the tissue drag the LV's pressure stopped at 71-78 mmHg at 47.9 whatever the
     #: valve (the leak through the wall relieved it); 76.6 gave 118 mmHg. With the drag (2.5 mm, from
     #: rest, first systole): 76.6 gave normal 225 mmHg (EF 0.63), severe 227; 76.6 with the length
-    #: dependence at 6: normal 193 (EF 0.40), severe 220; 60 at 4: normal 162 (EF 0.41)
-    lv_k_ta_kPa: float = 60.0
+    #: dependence at 6: normal 193 (EF 0.40), severe 220; 60 at 4: normal 162 (EF 0.41). With the
+    #: force-velocity relation (tension_vmax_per_s) the tension the ejecting fibre keeps is a fraction
+    #: of this, so it was raised with it: first systole of the normal case from rest at 2.5 mm with the
+    #: levels' aortic offset (length dependence 4): 60 isometric ejected 56.6 mL in 158 ms, at up to 688
+    #: mL/s, jet 3.84 m/s, LV 141 mmHg; 100 at v_max 5 /s: 61 mL in 222 ms, 464 mL/s, 2.72 m/s, 122 mmHg;
+    #: 140 at 3 /s: 63.7 mL in 230 ms, 488 mL/s, then about 320 through mid-ejection, 2.78 m/s, 130 mmHg
+    lv_k_ta_kPa: float = 140.0
     #: the LV tension's length dependence (ImmersedSolid.set_length_dependence; 0: isometric). It lowers
     #: the pressure of an ejecting LV more than that of one held by a stenosis: at k_Ta 76.6, 0 -> 6 took
     #: the normal case from 225 to 193 mmHg and the severe from 227 to 220 (lv_k_ta_kPa)
     tension_length_beta: float = 4.0
+    #: the LV tension's force-velocity relation (ImmersedSolid.set_velocity_dependence): Hill's
+    #: hyperbola of the fibre's filtered shortening rate with this unloaded rate (1/s; 0: off) and
+    #: curvature a / T0 (Hill's 0.25). What it does to the ejection: lv_k_ta_kPa
+    tension_vmax_per_s: float = 3.0
+    tension_hill_curvature: float = 0.25
     #: the ascending aorta's and arch's compliance (mL/mmHg; 0: the rigid tube): a sink over their lumen
     #: coupled implicitly in the projection (solver.fluid.compliance), taken from the Windkessel's so the
     #: total stays the 0D model's (of its 1.55 in all; a Case's own total scales it). Rigid, the column
@@ -199,6 +209,14 @@ class HeartSceneParameters:
         beta = self.tension_length_beta
         if not (isinstance(beta, (int, float)) and 0.0 <= beta <= 20.0):
             raise InputError("tension_length_beta must be between 0 and 20.", field="tension_length_beta")
+        v = self.tension_vmax_per_s
+        if not (isinstance(v, (int, float)) and (v == 0.0 or 0.1 <= v <= 100.0)):
+            raise InputError("tension_vmax_per_s must be 0 (off) or between 0.1 and 100.",
+                             field="tension_vmax_per_s")
+        a = self.tension_hill_curvature
+        if not (isinstance(a, (int, float)) and 0.05 <= a <= 10.0):
+            raise InputError("tension_hill_curvature must be between 0.05 and 10.",
+                             field="tension_hill_curvature")
         c = self.aortic_open_clearance_cells
         if not (isinstance(c, (int, float)) and 0.0 <= c <= 3.0):
             raise InputError("aortic_open_clearance_cells must be between 0 and 3.",
@@ -415,6 +433,7 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
                              seal_points_per_edge=max(1, p.seal_points_per_edge))
     immersed.set_drag(p.tissue_drag)
     immersed.set_length_dependence(p.tension_length_beta)
+    immersed.set_velocity_dependence(p.tension_vmax_per_s, p.tension_hill_curvature)
     if p.pericardium_kPa_per_mm > 0.0:
         k, normals = _pericardium(heart, solid, p.pericardium_kPa_per_mm, p.pericardium_reach)
         immersed.set_tether(k, normals)

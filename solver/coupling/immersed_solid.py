@@ -52,6 +52,13 @@ Length-dependent tension (:meth:`ImmersedSolid.set_length_dependence`): each tet
 ``max(0, 1 + beta (lambda - 1))``, ``lambda = |F f0|`` at X* (a stretch, no rate: no stiff dashpot in the
 explicit step).
 
+Force-velocity (:meth:`ImmersedSolid.set_velocity_dependence`): each tet's tension also times Hill's
+``max(0, (1 - s) / (1 + s / a))`` of its fibre's shortening rate over ``v_max``, the rate of the
+stretch between successive midpoints low-pass filtered (10 ms): lagged, from positions the step has.
+The test scene's ejection (20 kPa in 40 ms, 30 ms at the step estimate): 18.5 mL isometric, 5.9 mL at
+``v_max`` = 1 /s (9.6 at 3 /s), stable; unfiltered, the same run went through but its per-tet rates
+reached -78 /s (node-by-node noise; filtered the fastest was -2.0 /s, the median -0.68).
+
 Stability. The force is explicit in X, so the step is limited by the solid's stiffness acting on the
 mass of the fluid it is spread onto. The solid's element bounds (:mod:`solver.structure.solid_kernels`)
 give ``K_e <= lam_e M_e`` with ``lam_e m_e = V0_e A_e gamma_e``, so ``K <= D`` with the diagonal node
@@ -167,9 +174,14 @@ def _drag(dens, mom, fraction, full, coef, target, u, f, inv_dt, make):  # pragm
 
 
 @njit(cache=True)
-def _length_factor(x, tets, grads, fibres, beta, ta, out):  # pragma: no cover - numba
-    """``out[e] = ta[e] max(0, 1 + beta (lambda_e - 1))`` with ``lambda_e = |F_e f0_e|`` the fibre
-    stretch of tet ``e`` at the positions ``x``; returns the smallest stretch."""
+def _active_factor(x, tets, grads, fibres, beta, ta, out, lam_prev, rate, dt, inv_vmax, curvature,
+                   alpha):  # pragma: no cover - numba
+    """``out[e] = ta[e] max(0, 1 + beta (lambda_e - 1)) h(s_e)`` with ``lambda_e = |F_e f0_e|`` the fibre
+    stretch of tet ``e`` at the positions ``x``; returns the smallest stretch. With ``inv_vmax > 0``
+    the force-velocity factor ``h(s) = max(0, (1 - s) / (1 + s / curvature))`` (Hill 1938; 1 when
+    lengthening) of the normalised shortening rate ``s = -r_e inv_vmax``, where ``r_e`` is the stretch
+    rate low-pass filtered in place, ``r_e += alpha ((lambda_e - lam_prev_e) / dt - r_e)`` (``dt <= 0``:
+    no rate yet), and ``lam_prev`` becomes ``lambda``."""
     lmin = 1e300
     for e in range(tets.shape[0]):
         a0 = 0.0
@@ -183,7 +195,15 @@ def _length_factor(x, tets, grads, fibres, beta, ta, out):  # pragma: no cover -
             a2 += x[i, 2] * d
         lam = (a0 * a0 + a1 * a1 + a2 * a2) ** 0.5
         lmin = min(lmin, lam)
-        out[e] = ta[e] * max(0.0, 1.0 + beta * (lam - 1.0))
+        g = ta[e] * max(0.0, 1.0 + beta * (lam - 1.0))
+        if inv_vmax > 0.0:
+            if dt > 0.0:
+                rate[e] += alpha * ((lam - lam_prev[e]) / dt - rate[e])
+            lam_prev[e] = lam
+            s = -rate[e] * inv_vmax
+            if s > 0.0:
+                g *= max(0.0, (1.0 - s) / (1.0 + s / curvature))
+        out[e] = g
     return lmin
 
 
@@ -255,7 +275,9 @@ class ImmersedSolid(PeskinHooks):
         self._seal(sealed_faces, seal_points_per_edge)
         self._clear_tether()
         self.set_drag(0.0)
+        self._ta_eff = np.zeros(m)
         self.set_length_dependence(0.0)
+        self.set_velocity_dependence(0.0)
 
     # ---- length-dependent tension -------------------------------------------------------------
     def set_length_dependence(self, beta: float) -> None:
@@ -268,7 +290,49 @@ class ImmersedSolid(PeskinHooks):
         if not (math.isfinite(beta) and 0.0 <= beta <= 20.0):
             raise InputError("beta must be between 0 and 20.", field="beta")
         self._beta = float(beta)
-        self._ta_eff = np.zeros(self.solid.n_tets) if beta > 0.0 else np.zeros(0)
+
+    def set_velocity_dependence(self, v_max_per_s: float, curvature: float = 0.25,
+                                filter_s: float = 0.01) -> None:
+        """The active tension of each tet also scaled by Hill's force-velocity relation
+        ``max(0, (1 - s) / (1 + s / curvature))`` of its fibre's shortening rate ``s = -d lambda/dt /
+        v_max`` (0: off; a lengthening fibre keeps the isometric tension): a ventricle that ejects fast
+        pulls less (Hill 1938, whose curvature a / T0 is 0.25; the fading-memory tension of Hunter,
+        McCulloch & ter Keurs 1998 is of this kind). The rate is that of the stretch at successive
+        midpoints ``X*``, low-pass filtered over ``filter_s`` (an exponential moving average): taken
+        from positions the step already has, lagged, so that it is no stiff dashpot in the explicit
+        step. Its state (:meth:`rate_state`) goes with a checkpoint."""
+        if not (math.isfinite(v_max_per_s) and (v_max_per_s == 0.0 or 0.1 <= v_max_per_s <= 100.0)):
+            raise InputError("v_max must be 0 (off) or between 0.1 and 100 per second.", field="v_max")
+        if not (math.isfinite(curvature) and 0.05 <= curvature <= 10.0):
+            raise InputError("The Hill curvature must be between 0.05 and 10.", field="curvature")
+        if not (math.isfinite(filter_s) and 0.0 <= filter_s <= 0.1):
+            raise InputError("The rate filter must be between 0 and 0.1 s.", field="filter_s")
+        self._inv_vmax = 1.0 / v_max_per_s if v_max_per_s > 0.0 else 0.0
+        self._curvature = float(curvature)
+        self._filter_s = float(filter_s)
+        n = self.solid.n_tets if v_max_per_s > 0.0 else 0
+        self._lam_prev = np.zeros(n)
+        self._rate = np.zeros(n)
+        self._rate_t = math.nan  # the midpoint time of the stretch in _lam_prev (nan: none yet)
+
+    def rate_state(self) -> dict[str, np.ndarray]:
+        """The force-velocity relation's state (empty when it is off): the last stretch per tet, the
+        filtered stretch rate (1/s) and the midpoint time they were taken at."""
+        if self._inv_vmax == 0.0:
+            return {}
+        return {"lam": self._lam_prev.copy(), "rate": self._rate.copy(), "t": np.array([self._rate_t])}
+
+    def restore_rate_state(self, st: dict[str, np.ndarray]) -> None:
+        """Restore :meth:`rate_state` (empty, or a checkpoint made with the relation off: no rate yet)."""
+        if self._inv_vmax == 0.0:
+            return
+        if not st:
+            self._rate.fill(0.0)
+            self._rate_t = math.nan
+            return
+        np.copyto(self._lam_prev, st["lam"])
+        np.copyto(self._rate, st["rate"])
+        self._rate_t = float(np.asarray(st["t"]).ravel()[0])
 
     # ---- tissue drag --------------------------------------------------------------------------
     def set_drag(self, fraction: float, full_density: float = 0.5) -> None:
@@ -484,9 +548,18 @@ class ImmersedSolid(PeskinHooks):
         if self._qidx.shape[0]:
             self._seal_stencils(self._xs)
         ta = self._ta_Pa if self._active else self._no_ta
-        if self._active and self._beta > 0.0:
-            _length_factor(self._xs, sol.tets, sol._grads, sol.fibres, self._beta, self._ta_Pa, self._ta_eff)
-            ta = self._ta_eff
+        scaled = self._active and (self._beta > 0.0 or self._inv_vmax > 0.0)
+        if scaled or self._inv_vmax > 0.0:  # the rate is followed while passive too
+            t_mid = time_s + 0.5 * dt
+            dt_r = t_mid - self._rate_t if math.isfinite(self._rate_t) else 0.0
+            alpha = 1.0 if self._filter_s == 0.0 else min(1.0, max(dt_r, 0.0) / self._filter_s)
+            if self._inv_vmax > 0.0:
+                self._rate_t = t_mid
+            _active_factor(self._xs, sol.tets, sol._grads, sol.fibres, self._beta, self._ta_Pa,
+                           self._ta_eff, self._lam_prev, self._rate, dt_r, self._inv_vmax, self._curvature,
+                           alpha)
+            if scaled:
+                ta = self._ta_eff
         self.elastic_energy_J = sol._eval(self._xs, self._F, 1, ta, 0)  # passive + active, one pass
         self.elastic_energy_J += self._tether_forces(self._xs, self._F)
         jmin = float(sol._stats[0])

@@ -14,7 +14,7 @@ from solver.coupling.heart_run import SERIES, run_heart
 from solver.coupling.heart_scene import MMHG, HeartSceneParameters, built_blocked_fraction, built_geometry
 from solver.errors import InputError, SolverDiverged
 
-PARAMS = HeartSceneParameters(spacing_mm=3.0)
+PARAMS = HeartSceneParameters(spacing_mm=3.0, tension_vmax_per_s=5.0)  # the force-velocity state checkpointed
 BEATS = 0.005  # 5 ms at 60 bpm, about 40 fluid steps
 
 
@@ -53,6 +53,8 @@ def test_checkpoint_resume_is_bit_identical(straight, tmp_path):
     first = run_heart(Case(severity="normal"), beats=BEATS, params=PARAMS, chunk_s=0.0025, checkpoint_path=ck,
                       stop_after_s=0.0)  # stops after the first chunk, as a killed worker would
     assert ck.exists() and first.scene.fluid.time_s < 0.5 * BEATS * 1.0 + 1e-9
+    with np.load(ck) as z:
+        assert {"myo_lam", "myo_rate", "myo_t"} <= set(z.files) and math.isfinite(float(z["myo_t"][0]))
     resumed = run_heart(Case(severity="normal"), beats=BEATS, params=PARAMS, chunk_s=0.0025,
                         checkpoint_path=ck)
     assert straight.resumed_from_s == 0.0
@@ -72,6 +74,7 @@ def test_bad_inputs_and_divergence():
                 {"channel_damping": 1.5}, {"pericardium_kPa_per_mm": -1.0}, {"pericardium_reach": 0.0},
                 {"apex_tether_mm": 100.0}, {"apex_tether_N_per_m": -5.0}, {"lv_k_ta_kPa": 0.0},
                 {"vein_resistance_scale": 0.0}, {"tissue_drag": 1.0}, {"tension_length_beta": 30.0},
+                {"tension_vmax_per_s": 0.05}, {"tension_hill_curvature": 0.0},
                 {"aortic_open_clearance_cells": -0.5}, {"aorta_compliance_mL_per_mmHg": 1.5},
                 {"aorta_compliance_mL_per_mmHg": -0.1}, {"aorta_wall_resistance_mmHg_s_per_mL": -1.0},
                 {"aortic_hydraulic_offset_cells": -0.1}, {"aortic_hydraulic_offset_cells": 2.5}):

@@ -270,7 +270,7 @@ def test_inputs_and_inversion(heart):
 def test_length_dependent_tension_scales_with_the_fibre_stretch(heart, stretch):
     """A uniform dilation by s stretches every fibre by s, so with beta the active force is that of
     the tension scaled by 1 + beta (s - 1); a rotation leaves every fibre's length, and the factor 1."""
-    from solver.coupling.immersed_solid import _length_factor
+    from solver.coupling.immersed_solid import _active_factor
 
     beta = 4.0
     fluid, solid, ib = scene(heart, clamp=False)
@@ -278,12 +278,15 @@ def test_length_dependent_tension_scales_with_the_fibre_stretch(heart, stretch):
     c = solid.x.mean(axis=0)
     dilated = c + stretch * (solid.x - c)
     out = np.zeros(solid.n_tets)
-    lmin = _length_factor(dilated, solid.tets, solid._grads, solid.fibres, beta, ta, out)
+    none = np.zeros(0)
+    lmin = _active_factor(dilated, solid.tets, solid._grads, solid.fibres, beta, ta, out, none, none, 0.0,
+                          0.0, 0.25, 1.0)
     assert lmin == pytest.approx(stretch, rel=1e-12)
     assert np.allclose(out, ta * (1.0 + beta * (stretch - 1.0)), rtol=1e-12)
     th = 0.7
     rot = np.array([[np.cos(th), -np.sin(th), 0.0], [np.sin(th), np.cos(th), 0.0], [0.0, 0.0, 1.0]])
-    _length_factor((solid.x - c) @ rot.T, solid.tets, solid._grads, solid.fibres, beta, ta, out)
+    _active_factor((solid.x - c) @ rot.T, solid.tets, solid._grads, solid.fibres, beta, ta, out, none, none,
+                   0.0, 0.0, 0.25, 1.0)
     assert np.allclose(out, ta, rtol=1e-12)
     # in the coupled step: the nodal forces with beta exceed those without by beta (s - 1) times
     # the active forces of the given tension (the passive forces of the dilated tissue are the same)
@@ -300,6 +303,80 @@ def test_length_dependent_tension_scales_with_the_fibre_stretch(heart, stretch):
     assert float(np.abs(active).max()) > 1e-4
     with pytest.raises(InputError):
         ib.set_length_dependence(-1.0)
+
+
+def test_force_velocity_factor_follows_hill_on_the_filtered_shortening_rate(heart):
+    """Uniform dilations c + s_k (x - c) at 1 ms intervals: every fibre's stretch is s_k, its rate
+    (s_k - s_{k-1}) / dt; the factor is Hill's (1 - r/v) / (1 + r / (a v)) of the shortening rate
+    filtered as asked, 1 while lengthening, 0 past v_max (with the length factor on top)."""
+    from solver.coupling.immersed_solid import _active_factor
+
+    _, solid, _ = scene(heart, clamp=False)
+    m = solid.n_tets
+    ta = np.full(m, 30e3)
+    c = solid.x.mean(axis=0)
+    out, lam, rate = np.zeros(m), np.zeros(m), np.zeros(m)
+    v, a, dt, beta = 2.0, 0.25, 1e-3, 1.0
+
+    def at(s, alpha):
+        _active_factor(c + s * (solid.x - c), solid.tets, solid._grads, solid.fibres, beta, ta, out, lam,
+                       rate, dt if lam[0] else 0.0, 1.0 / v, a, alpha)
+        return out / (ta * (1.0 + beta * (s - 1.0)))
+
+    assert np.allclose(at(1.0, 1.0), 1.0)  # the first call: no rate yet
+    assert np.allclose(lam, 1.0, rtol=1e-12) and not rate.any()
+    f = at(0.999, 1.0)  # shortening at 1 /s (v / 2)
+    assert np.allclose(rate, -1.0, rtol=1e-6)
+    assert np.allclose(f, 0.5 / (1.0 + 0.5 / a), rtol=1e-6)
+    f = at(0.998, 0.5)  # filtered: half-way from -1 to -1 stays -1
+    assert np.allclose(rate, -1.0, rtol=1e-6)
+    f = at(0.998, 0.5)  # held: the filtered rate halves towards 0
+    assert np.allclose(rate, -0.5, rtol=1e-6) and np.allclose(f, 0.75 / (1.0 + 0.25 / a), rtol=1e-6)
+    assert np.allclose(at(1.0, 1.0), 1.0)  # lengthening at 2 /s: isometric
+    assert np.allclose(at(0.997, 1.0), 0.0)  # shortening at 3 /s > v_max: no tension
+
+
+def test_force_velocity_slows_the_ejection_stably_and_resumes_from_its_state(heart):
+    """The ejection of ``test_contraction_ejects_through_the_base`` (20 kPa in 40 ms) with Hill's
+    relation at v_max = 1 /s: stable at the step estimate, the cavity shrinks more slowly than with the
+    isometric tension, and a scene restored from a mid-run state (positions, the fluid, the rate's
+    state) goes on exactly as the uninterrupted run."""
+    def make(vmax):
+        fl, so, ib = scene(heart, tension=lambda t: 20.0 * min(t / 0.04, 1.0))
+        ib.set_velocity_dependence(vmax)
+        return fl, so, ib
+
+    faces = cavity_faces(heart)
+    runs = {}
+    for vmax in (0.0, 1.0):
+        fl, so, ib = make(vmax)
+        dt = ib.time_step_estimate()
+        fl.advance(steps=70, dt=dt)
+        mid = ({n: fl.padded[n].copy() for n in "uvwp"}, fl.time_s, fl.step_count, so.x.copy(), so.v.copy(),
+               ib.rate_state())
+        fl.advance(steps=60, dt=dt)
+        runs[vmax] = (cavity_volume(so.x, faces), so.x.copy(), mid, dt, ib)
+    V0 = cavity_volume(scene(heart)[1].x, faces)
+    shrink = {k: V0 - r[0] for k, r in runs.items()}
+    # measured (30 ms): isometric 18.5 mL
+    assert shrink[0.0] > 10e-6
+    assert 0.2 * shrink[0.0] < shrink[1.0] < 0.9 * shrink[0.0]
+    _, x_end, (pad, t, n, x, v, st), dt, ib = runs[1.0]
+    assert st["rate"].min() < -0.05  # the fibres were shortening
+    assert ib.rate_state()["t"][0] > st["t"][0]
+    fl, so, ib2 = make(1.0)
+    for k in "uvwp":
+        np.copyto(fl.padded[k], pad[k])
+    fl.time_s, fl.step_count = t, n
+    so.set_positions(x, v)
+    ib2.sync()
+    ib2.restore_rate_state(st)
+    fl.advance(steps=60, dt=dt)
+    assert np.allclose(so.x, x_end, rtol=0.0, atol=1e-12)
+    with pytest.raises(InputError):
+        ib2.set_velocity_dependence(0.01)
+    with pytest.raises(InputError):
+        ib2.set_velocity_dependence(2.0, curvature=0.0)
 
 
 def test_active_membrane_hook_adds_its_force():
