@@ -1,0 +1,94 @@
+"""The LV tension's force-velocity relation against the isometric tension: the normal case's first systole.
+
+Runs the left-heart scene as the heart levels build it (2.5 mm, the aortic side's hydraulic offset,
+normal valve, from rest) to ``--until`` seconds once per variant of
+:class:`solver.coupling.heart_scene.HeartSceneParameters` and measures its first systole
+(:func:`solver.metrics.beat3d.window_metrics`): the ejection's length, the volume it ejects, its peak
+flow, the peak jet, the peak LV and aortic pressures, the mean TPD. A variant is ``label:key=value,...``
+(``label:`` alone is the scene's defaults). Usage::
+
+    PYTHONPATH=. .venv/bin/python benchmarks/heart_force_velocity.py
+
+Three variants at 2.5 mm take about 13 minutes on this machine's two cores (one run per core).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+OUT = Path(__file__).parent / "data" / "heart_force_velocity.json"
+VARIANTS = ("isometric:tension_vmax_per_s=0,lv_k_ta_kPa=60", "v_max 5:tension_vmax_per_s=5,lv_k_ta_kPa=100",
+            "defaults:")
+#: what is reported of each first systole (window_metrics' names)
+KEYS = ("ejection_time_s", "stroke_volume_systolic_mL", "jet_velocity_peak_m_per_s", "tpd_mean_mmHg",
+        "lv_pressure_peak_mmHg", "aortic_pressure_systolic_mmHg", "ava_continuity_cm2")
+
+
+def parse_variant(text: str) -> tuple[str, dict[str, float]]:
+    """``label:key=value,...`` -> (label, overrides); names a bad variant in the error."""
+    label, sep, rest = text.partition(":")
+    if not sep or not label:
+        raise SystemExit(f"variant {text!r}: expected label:key=value,...")
+    kw = {}
+    for item in filter(None, rest.split(",")):
+        k, eq, v = item.partition("=")
+        try:
+            kw[k.strip()] = float(v)
+        except ValueError:
+            raise SystemExit(f"variant {text!r}: {item!r} is not key=number") from None
+        if not eq:
+            raise SystemExit(f"variant {text!r}: {item!r} is not key=number")
+    return label, kw
+
+
+def first_systole(label: str, overrides: dict[str, float], until_s: float, spacing_mm: float) -> dict:
+    from solver.case import Case
+    from solver.coupling.heart_level import HYDRAULIC_OFFSET_CELLS
+    from solver.coupling.heart_run import run_heart
+    from solver.coupling.heart_scene import HeartSceneParameters
+    from solver.metrics.beat3d import window_metrics
+
+    params = HeartSceneParameters(spacing_mm=spacing_mm, aortic_hydraulic_offset_cells=HYDRAULIC_OFFSET_CELLS,
+                                  **overrides)  # type: ignore[arg-type]
+    run = run_heart(Case(severity="normal"), beats=until_s, params=params)  # 60 bpm: one beat is 1 s
+    s = run.series()
+    m = window_metrics(s, float(s["t_s"][-1]), lvot_area_m2=math.pi * 0.01 ** 2)["metrics"]
+    return {"label": label, "overrides": overrides, "lv_k_ta_kPa": params.lv_k_ta_kPa,
+            "tension_vmax_per_s": params.tension_vmax_per_s, "until_s": until_s, "spacing_mm": spacing_mm,
+            "peak_q_av_mL_per_s": 1e6 * float(np.max(s["q_av_m3_per_s"])),
+            **{k: m.get(k, math.nan) for k in KEYS}}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS))
+    ap.add_argument("--until", type=float, default=0.5,
+                    help="seconds from rest (the first systole ends about 0.47)")
+    ap.add_argument("--spacing-mm", type=float, default=2.5)
+    ap.add_argument("--out", type=Path, default=OUT)
+    a = ap.parse_args()
+    variants = [parse_variant(v) for v in a.variants]
+    n = len(variants)
+    with ProcessPoolExecutor(max_workers=min(2, n)) as pool:
+        runs = list(pool.map(first_systole, [v[0] for v in variants], [v[1] for v in variants],
+                             [a.until] * n, [a.spacing_mm] * n))
+    print(f"{'variant':12s} {'k_Ta':>5s} {'v_max':>5s} {'eject ms':>8s} {'SV mL':>6s} {'Q peak':>6s} "
+          f"{'jet':>5s} {'TPD':>5s} {'LV':>5s} {'Ao':>5s} {'AVA':>5s}")
+    for r in runs:
+        print(f"{r['label']:12s} {r['lv_k_ta_kPa']:5.0f} {r['tension_vmax_per_s']:5.1f} "
+              f"{1e3 * r['ejection_time_s']:8.0f} {r['stroke_volume_systolic_mL']:6.1f} "
+              f"{r['peak_q_av_mL_per_s']:6.0f} {r['jet_velocity_peak_m_per_s']:5.2f} "
+              f"{r['tpd_mean_mmHg']:5.1f} "
+              f"{r['lv_pressure_peak_mmHg']:5.0f} {r['aortic_pressure_systolic_mmHg']:5.0f} "
+              f"{r['ava_continuity_cm2']:5.2f}")
+    a.out.write_text(json.dumps(runs, indent=1, allow_nan=True) + "\n")
+
+
+if __name__ == "__main__":
+    main()
