@@ -118,8 +118,8 @@ OUTPUTS_3D_HEART = frozenset({
 _HEART_LIMITS = (
     "NOT YET VALIDATED (issue #8 open; not offered to jobs): at 2.5 mm the aortic side is built 0.6 cells "
     "wider than asked against its diffuse walls, which still narrow it (the normal valve's effective area "
-    "1.6 cm^2), and the ejection is too short (no force-velocity relation in the active tension), so the "
-    "jets are too fast and every case is graded moderate or severe; the severe jet is barely resolved; "
+    "1.5 cm^2), so the jets of the normal, mild and moderate valves are a grade too fast (the mean TPD "
+    "of mild, moderate and severe is in its grade); the severe jet is barely resolved; "
     "the aorta's wall is rigid with its compliance as a sink over the lumen; the rigid LA, aorta "
     "and base walls are diffuse immersed boundaries; "
     "the valve plane is fixed, the leaflets are reduced-order (one opening coordinate each); two beats "

@@ -136,10 +136,11 @@ class HeartSceneParameters:
     #: rest, first systole): 76.6 gave normal 225 mmHg (EF 0.63), severe 227; 76.6 with the length
     #: dependence at 6: normal 193 (EF 0.40), severe 220; 60 at 4: normal 162 (EF 0.41). With the
     #: force-velocity relation (tension_vmax_per_s) the tension the ejecting fibre keeps is a fraction
-    #: of this, so it was raised with it: first systole of the normal case from rest at 2.5 mm with the
-    #: levels' aortic offset (length dependence 4): 60 isometric ejected 56.6 mL in 158 ms, at up to 688
-    #: mL/s, jet 3.84 m/s, LV 141 mmHg; 100 at v_max 5 /s: 61 mL in 222 ms, 464 mL/s, 2.72 m/s, 122 mmHg;
-    #: 140 at 3 /s: 63.7 mL in 230 ms, 488 mL/s, then about 320 through mid-ejection, 2.78 m/s, 130 mmHg
+    #: of this, so it was raised with it (benchmarks/heart_force_velocity.py: the normal case's first
+    #: systole from rest at 2.5 mm with the levels' aortic offset, length dependence 4): 60 isometric
+    #: ejected 48.7 mL through the valve in 168 ms, at up to 689 mL/s, jet 3.84 m/s, LV 141 mmHg; 100 at
+    #: v_max 5 /s: 52.2 mL in 228 ms, 504 mL/s, 2.87 m/s, 127 mmHg; 140 at 3 /s: 54.6 mL in 237 ms,
+    #: 492 mL/s, 2.78 m/s, 131 mmHg
     lv_k_ta_kPa: float = 140.0
     #: the LV tension's length dependence (ImmersedSolid.set_length_dependence; 0: isometric). It lowers
     #: the pressure of an ejecting LV more than that of one held by a stenosis: at k_Ta 76.6, 0 -> 6 took

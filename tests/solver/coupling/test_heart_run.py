@@ -14,7 +14,7 @@ from solver.coupling.heart_run import SERIES, run_heart
 from solver.coupling.heart_scene import MMHG, HeartSceneParameters, built_blocked_fraction, built_geometry
 from solver.errors import InputError, SolverDiverged
 
-PARAMS = HeartSceneParameters(spacing_mm=3.0, tension_vmax_per_s=5.0)  # the force-velocity state checkpointed
+PARAMS = HeartSceneParameters(spacing_mm=3.0)  # the defaults: the force-velocity state is checkpointed too
 BEATS = 0.005  # 5 ms at 60 bpm, about 40 fluid steps
 
 
