@@ -37,13 +37,11 @@ def parse_variant(text: str) -> tuple[str, dict[str, float]]:
         raise SystemExit(f"variant {text!r}: expected label:key=value,...")
     kw = {}
     for item in filter(None, rest.split(",")):
-        k, eq, v = item.partition("=")
-        try:
+        k, _, v = item.partition("=")
+        try:  # no "=": v is "", not a number either
             kw[k.strip()] = float(v)
         except ValueError:
             raise SystemExit(f"variant {text!r}: {item!r} is not key=number") from None
-        if not eq:
-            raise SystemExit(f"variant {text!r}: {item!r} is not key=number")
     return label, kw
 
 
@@ -58,7 +56,8 @@ def first_systole(label: str, overrides: dict[str, float], until_s: float, spaci
                                   **overrides)  # type: ignore[arg-type]
     run = run_heart(Case(severity="normal"), beats=until_s, params=params)  # 60 bpm: one beat is 1 s
     s = run.series()
-    m = window_metrics(s, float(s["t_s"][-1]), lvot_area_m2=math.pi * 0.01 ** 2)["metrics"]
+    r_a = 0.5e-3 * run.scene.heart.params.aortic_diameter_mm  # the LVOT area as the heart level takes it
+    m = window_metrics(s, float(s["t_s"][-1]), lvot_area_m2=math.pi * r_a * r_a)["metrics"]
     return {"label": label, "overrides": overrides, "lv_k_ta_kPa": params.lv_k_ta_kPa,
             "tension_vmax_per_s": params.tension_vmax_per_s, "until_s": until_s, "spacing_mm": spacing_mm,
             "peak_q_av_mL_per_s": 1e6 * float(np.max(s["q_av_m3_per_s"])),
