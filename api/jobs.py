@@ -118,7 +118,7 @@ def get_or_create(session: Session, owner: str, case: Case, planned: Planned) ->
     Returns (simulation, needs_enqueue). A canceled or system-failed simulation submitted again is
     reset to queued (same id); any other existing one is returned as it is.
     """
-    h = case.content_hash(planned.fidelity, solver.__version__)
+    h = fidelity_registry.address(case, planned.fidelity, solver.__version__)
     existing = session.execute(
         select(Simulation).where(Simulation.owner_id == owner, Simulation.content_hash == h)
     ).scalar_one_or_none()

@@ -202,7 +202,9 @@ class Case:
             "thickness_profile": self.thickness_profile,
         }
 
-    def content_hash(self, fidelity: str, solver_version: str) -> str:
-        """SHA-256 of the canonical case, fidelity and solver version (the result's address)."""
-        doc = {"case": self.canonical(), "fidelity": fidelity, "solver_version": solver_version}
+    def content_hash(self, fidelity: str, solver_version: str, model: str = "") -> str:
+        """SHA-256 of the canonical case, fidelity, solver version and the level's model fingerprint
+        (:meth:`solver.fidelity.FidelityLevel.model_fingerprint`): the result's address."""
+        doc = {"case": self.canonical(), "fidelity": fidelity, "solver_version": solver_version,
+               "model": model}
         return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()

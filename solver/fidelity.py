@@ -6,14 +6,21 @@ Measured cost and accuracy are *not* written here: they come from the validation
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import importlib
 import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from solver.case import Case
 
 DATA_FILE = Path(__file__).parent / "data" / "fidelities.json"
+#: Each registered level's model fingerprint (:meth:`FidelityLevel.model_fingerprint`).
+FINGERPRINT_FILE = Path(__file__).parent / "data" / "model_fingerprints.json"
 
 
 @dataclass(frozen=True)
@@ -25,11 +32,54 @@ class FidelityLevel:
     runner: str
     #: Rough order of cost, used only to sort before measurements exist.
     cost_rank: int
+    #: "module:function" called as function(name): the defaults that shape this level's results (its
+    #: model's parameters, resolution, numerics), hashed into every result's address
+    #: (:meth:`model_fingerprint`), so that a result computed under an older default is never served
+    #: for a newer one. Changes to the code itself are the solver version's.
+    model_defaults: str
     available: bool = True
 
     def load_runner(self):
         mod, fn = self.runner.split(":")
         return getattr(importlib.import_module(mod), fn)
+
+    def model_fingerprint(self) -> str:
+        """16 hex digits of the SHA-256 of this level's :attr:`model_defaults`: read from
+        :data:`FINGERPRINT_FILE` where it lists the level (so that the API need not import the
+        solvers' modules; ``tests/solver/test_fidelity_fingerprints.py`` keeps the file current),
+        computed otherwise."""
+        stored = _stored_fingerprints().get(self.name)
+        return stored if stored is not None else compute_fingerprint(self)
+
+
+def _jsonable(v: Any) -> Any:
+    if hasattr(v, "tolist"):  # numpy arrays and scalars
+        return v.tolist()
+    raise TypeError(f"model defaults must be plain data, got {type(v).__name__}")
+
+
+@functools.cache
+def compute_fingerprint(level: FidelityLevel) -> str:
+    """:meth:`FidelityLevel.model_fingerprint` computed from the level's defaults (imports its modules)."""
+    mod, fn = level.model_defaults.split(":")
+    doc = getattr(importlib.import_module(mod), fn)(level.name)
+    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=_jsonable).encode()).hexdigest()[:16]
+
+
+@functools.cache
+def _stored_fingerprints() -> dict[str, str]:
+    if not FINGERPRINT_FILE.exists():
+        return {}
+    return dict(json.loads(FINGERPRINT_FILE.read_text())["fingerprints"])
+
+
+def write_fingerprints(path: Path | None = None) -> dict[str, str]:
+    """Compute every registered level's fingerprint and write :data:`FINGERPRINT_FILE` (or ``path``)."""
+    prints = {name: compute_fingerprint(level) for name, level in sorted(REGISTRY.items())}
+    doc = {"generated_by": "python -m solver.fidelity --write-fingerprints", "fingerprints": prints}
+    (path or FINGERPRINT_FILE).write_text(json.dumps(doc, indent=1) + "\n")
+    _stored_fingerprints.cache_clear()
+    return prints
 
 
 #: Outputs a 0D lumped model can deliver.
@@ -69,6 +119,7 @@ register(FidelityLevel(
                 "Garcia energy-loss TPD, 3-element Windkessel; periodic steady state.",
     outputs=OUTPUTS_0D,
     runner="solver.circulation.run:run_0d",
+    model_defaults="solver.circulation.run:model_defaults",
     cost_rank=0,
 ))
 register(FidelityLevel(
@@ -77,6 +128,7 @@ register(FidelityLevel(
                 "reference the 0d level's discretisation error is measured against (seconds, not ms).",
     outputs=OUTPUTS_0D,
     runner="solver.circulation.run:run_0d_reference",
+    model_defaults="solver.circulation.run:model_defaults",
     cost_rank=1,
 ))
 
@@ -87,6 +139,7 @@ register(FidelityLevel(
                 + _VALVE_LIMITS,
     outputs=OUTPUTS_3D_VALVE,
     runner="solver.coupling.valve_level:run_3d_valve_coarse",
+    model_defaults="solver.coupling.valve_level:model_defaults",
     cost_rank=10,
 ))
 register(FidelityLevel(
@@ -94,6 +147,7 @@ register(FidelityLevel(
     description="The 3d-valve-coarse scene at h = 2.0 mm. " + _VALVE_LIMITS,
     outputs=OUTPUTS_3D_VALVE,
     runner="solver.coupling.valve_level:run_3d_valve_medium",
+    model_defaults="solver.coupling.valve_level:model_defaults",
     cost_rank=11,
 ))
 register(FidelityLevel(
@@ -102,6 +156,7 @@ register(FidelityLevel(
                 "and the 0D levels are compared with). " + _VALVE_LIMITS,
     outputs=OUTPUTS_3D_VALVE,
     runner="solver.coupling.valve_level:run_3d_valve_fine",
+    model_defaults="solver.coupling.valve_level:model_defaults",
     cost_rank=12,
 ))
 
@@ -133,6 +188,7 @@ register(FidelityLevel(
                 "h = 2.5 mm over two beats. " + _HEART_LIMITS,
     outputs=OUTPUTS_3D_HEART,
     runner="solver.coupling.heart_level:run_3d_coarse",
+    model_defaults="solver.coupling.heart_level:model_defaults",
     cost_rank=20,
     available=False,
 ))
@@ -141,6 +197,7 @@ register(FidelityLevel(
     description="The 3d-coarse left heart at h = 2.0 mm. " + _HEART_LIMITS,
     outputs=OUTPUTS_3D_HEART,
     runner="solver.coupling.heart_level:run_3d_medium",
+    model_defaults="solver.coupling.heart_level:model_defaults",
     cost_rank=21,
     available=False,
 ))
@@ -154,6 +211,12 @@ def get(name: str) -> FidelityLevel:
         raise InputError(
             f"fidelity must be one of {', '.join(sorted(REGISTRY))}, got {name!r}.", field="fidelity"
         ) from None
+
+
+def address(case: Case, name: str, solver_version: str) -> str:
+    """The content address of ``case``'s result at level ``name``: the case, the level, the solver
+    version and the level's model fingerprint (:meth:`solver.case.Case.content_hash`)."""
+    return case.content_hash(name, solver_version, get(name).model_fingerprint())
 
 
 def measured() -> dict[str, Any]:
@@ -187,3 +250,14 @@ def update_measured(levels: dict[str, dict[str, Any]], generated_by: str, genera
     tmp.write_text(json.dumps(out, indent=2, allow_nan=False) + "\n")
     os.replace(tmp, DATA_FILE)  # readers (the API) see the old file or the new one, never half
     return out
+
+
+if __name__ == "__main__":
+    import sys
+
+    from solver import fidelity as registry  # the importable module, not this __main__ copy
+
+    if sys.argv[1:] != ["--write-fingerprints"]:
+        sys.exit("usage: python -m solver.fidelity --write-fingerprints")
+    for name, value in registry.write_fingerprints().items():
+        print(f"{name:18s} {value}")

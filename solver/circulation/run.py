@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -242,6 +243,12 @@ def _run(case: Case, fidelity: str, progress=None, should_cancel=None) -> Simula
         solver_version=__version__, timeseries=ts, metrics=metrics, grades=grade_all(metrics),
         convergence=conv, events=events, provenance=provenance(wall),
     )
+
+
+def model_defaults(fidelity: str) -> dict[str, Any]:
+    """What shapes a ``fidelity`` (0d, 0d-reference) result besides the Case: the lumped parameters'
+    defaults and the level's numerics (:attr:`solver.fidelity.FidelityLevel.model_defaults`)."""
+    return {"params": asdict(ModelParams()), "numerics": asdict(NUMERICS[fidelity])}
 
 
 def run_0d(case: Case, progress=None, should_cancel=None) -> SimulationResult:

@@ -25,13 +25,16 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from solver import __version__
 from solver.case import Case
 from solver.result import SimulationResult
+
+if TYPE_CHECKING:
+    from solver.coupling.heart_scene import HeartSceneParameters
 
 ProgressFn = Callable[[float, str], None]
 CancelFn = Callable[[], bool]
@@ -57,12 +60,35 @@ MODEL_NAME = ("left heart, 3D FSEI (monodomain EP, Nash-Panfilov tension, Guccio
               "pulmonary venous reservoir and Windkessel ends)")
 
 
+def scene_parameters(spacing_mm: float) -> HeartSceneParameters:
+    """The scene the heart levels run at ``spacing_mm``."""
+    from solver.coupling.heart_scene import HeartSceneParameters
+
+    return HeartSceneParameters(spacing_mm=spacing_mm, aortic_hydraulic_offset_cells=HYDRAULIC_OFFSET_CELLS)
+
+
+def model_defaults(fidelity: str) -> dict[str, Any]:
+    """What shapes a heart level's result besides the Case
+    (:attr:`solver.fidelity.FidelityLevel.model_defaults`): the scene's parameters (anatomy included),
+    the EP set-up with its ionic models' parameters, the lumped ends' defaults and the beats run."""
+    from dataclasses import asdict
+
+    from solver.circulation.parameters import ModelParams
+    from solver.electrophysiology.heart import HeartEPParameters
+    from solver.electrophysiology.ionic import get_ionic_model
+
+    ep = HeartEPParameters()
+    ionic = {m: get_ionic_model(m).params for m in (ep.lv_ionic_model, ep.la_ionic_model)}
+    return {"scene": asdict(scene_parameters(RESOLUTIONS_MM[fidelity])), "ep": asdict(ep), "ionic": ionic,
+            "ends": asdict(ModelParams()), "beats": BEATS}
+
+
 def run_heart_level(case: Case, fidelity: str, spacing_mm: float, progress: ProgressFn | None = None,
                     should_cancel: CancelFn | None = None, checkpoint_path: str | Path | None = None,
                     beats: int = BEATS) -> SimulationResult:
     """Run the coupled scene at ``spacing_mm`` over ``beats`` beats and return it as ``fidelity``."""
     from solver.coupling.heart_run import run_heart
-    from solver.coupling.heart_scene import MMHG, HeartSceneParameters
+    from solver.coupling.heart_scene import MMHG
     from solver.coupling.heart_snapshot import HeartSnapshot
     from solver.metrics.beat3d import SERIES as METRIC_SERIES
     from solver.metrics.beat3d import beat_metrics
@@ -75,7 +101,7 @@ def run_heart_level(case: Case, fidelity: str, spacing_mm: float, progress: Prog
         Path(checkpoint_path).parent.mkdir(parents=True, exist_ok=True)
     period_s = 60.0 / case.heart_rate_bpm
     snapshot = HeartSnapshot(t_from_s=(beats - 1) * period_s)  # the kept (last) beat
-    params = HeartSceneParameters(spacing_mm=spacing_mm, aortic_hydraulic_offset_cells=HYDRAULIC_OFFSET_CELLS)
+    params = scene_parameters(spacing_mm)
     run = run_heart(case, beats=float(beats), params=params,
                     progress=progress, should_cancel=should_cancel, checkpoint_path=checkpoint_path,
                     observers=[snapshot])

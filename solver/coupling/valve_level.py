@@ -144,6 +144,16 @@ def run_valve_level(case: Case, fidelity: str, resolution_mm: float, progress: P
     )
 
 
+def model_defaults(fidelity: str) -> dict[str, Any]:
+    """What shapes a valve level's result besides the Case
+    (:attr:`solver.fidelity.FidelityLevel.model_defaults`): its resolution, the scene's configuration
+    and its 0D driver's defaults."""
+    from solver.circulation.run import model_defaults as driver_defaults
+
+    return {"resolution_mm": RESOLUTIONS_MM[fidelity], "scene": SCENE_OPTIONS,
+            "driver": driver_defaults("0d")}
+
+
 def run_3d_valve_coarse(case: Case, progress: ProgressFn | None = None,
                         should_cancel: CancelFn | None = None) -> SimulationResult:
     """Fidelity ``3d-valve-coarse``: the valve-in-root scene at 2.5 mm over one systole."""

@@ -11,6 +11,7 @@ from typing import Any
 import h5py
 import numpy as np
 
+from solver import fidelity
 from solver.output import schema as S
 from solver.result import SimulationResult
 
@@ -40,7 +41,7 @@ def write_result(result: SimulationResult, path: str | os.PathLike) -> Path:
             f.attrs["fidelity"] = result.fidelity
             f.attrs["model"] = result.model
             f.attrs["solver_version"] = result.solver_version
-            f.attrs["case_hash"] = result.case.content_hash(result.fidelity, result.solver_version)
+            f.attrs["case_hash"] = fidelity.address(result.case, result.fidelity, result.solver_version)
             f.attrs["summary_json"] = json.dumps(result.summary())
             g = f.create_group(S.GROUP_INPUTS)
             for k, v in result.case.to_dict().items():

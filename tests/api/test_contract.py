@@ -8,6 +8,9 @@ import time
 import httpx
 import pytest
 
+import solver
+from solver import fidelity
+from solver.case import Case
 from tests.service_fixtures import TERMINAL, wait_state
 
 PROBLEM = "application/problem+json"
@@ -29,6 +32,8 @@ def test_submit_returns_202_with_location(client):
     assert r.headers["location"] == f"/v1/simulations/{doc['id']}"
     assert doc["state"] in {"queued", "running", "succeeded"}
     assert doc["fidelity"] == "0d" and len(doc["content_hash"]) == 64
+    case = Case(severity="moderate", heart_rate_bpm=71)
+    assert doc["content_hash"] == fidelity.address(case, "0d", solver.__version__)  # + model fingerprint
     assert set(doc["progress"]) == {"fraction", "stage", "eta_s"}
 
 

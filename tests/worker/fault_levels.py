@@ -76,6 +76,10 @@ def run_stubborn(case, progress=None, should_cancel=None):
     raise RuntimeError("unreachable in the tests")
 
 
+def model_defaults(name):
+    return {"test_level": name}
+
+
 LEVELS = (
     ("test-stubborn", "run_stubborn"),
     ("test-diverge", "run_diverge"),
@@ -91,6 +95,7 @@ for name, runner in LEVELS:
                 description=f"test-only fault injection ({runner})",
                 outputs=fidelity.OUTPUTS_0D,
                 runner=f"tests.worker.fault_levels:{runner}",
+                model_defaults="tests.worker.fault_levels:model_defaults",
                 cost_rank=900,
             )
         )

@@ -20,6 +20,12 @@ def run_3d_valve_short(case, progress=None, should_cancel=None):
                            window_s=WINDOW_S)
 
 
+def model_defaults(name):
+    from solver.coupling.valve_level import model_defaults as valve_defaults
+
+    return {**valve_defaults("3d-valve-coarse"), "window_s": WINDOW_S}
+
+
 if NAME not in fidelity.REGISTRY:
     fidelity.register(
         fidelity.FidelityLevel(
@@ -27,6 +33,7 @@ if NAME not in fidelity.REGISTRY:
             description=f"test-only: the 3d-valve-coarse runner over {WINDOW_S[0]}-{WINDOW_S[1]} s only",
             outputs=fidelity.OUTPUTS_3D_VALVE,
             runner="tests.worker.valve_levels:run_3d_valve_short",
+            model_defaults="tests.worker.valve_levels:model_defaults",
             cost_rank=900,
         )
     )
