@@ -205,19 +205,46 @@ def render(results: Path) -> str:
             lines += [f"Pictures of the `3d-coarse` result ({', '.join(PICTURES)}; made by `--pictures` "
                       "from the result file with the job service's renderers):", ""]
             lines += [f"![{p.stem}](img/{p.name})" for p in pics] + [""]
-    have = [c for c in CASES if ("3d-coarse", c) in found]
-    if len(have) >= 2:
-        lines += ["## With severity (3d-coarse)", "", "| quantity | " + " | ".join(have) + " | rises? |",
+    for level in LEVELS:
+        have = [c for c in CASES if (level, c) in found]
+        if len(have) < 2:
+            continue
+        lines += [f"## With severity ({level})", "", "| quantity | " + " | ".join(have) + " | rises? |",
                   "|---|" + "---|" * (len(have) + 1)]
         for label, key, _p, fmt in ROWS[:7]:
-            vals = [found[("3d-coarse", c)]["metrics"].get(key, math.nan) for c in have]
+            vals = [found[(level, c)]["metrics"].get(key, math.nan) for c in have]
             ok = all(b > a for a, b in zip(vals, vals[1:], strict=False))
             if "AVA" in label:
                 ok = all(b < a for a, b in zip(vals, vals[1:], strict=False))
             cells = " | ".join(_fmt(fmt, v) for v in vals)
             lines.append(f"| {label} | {cells} | {'yes' if ok else 'no'} |")
         lines.append("")
+    lines += grade_table(found)
     return "\n".join(lines)
+
+
+#: The metrics issue #8 asks each case to be in its clinical grade on (at the finer resolution), and AVA.
+GRADED = (("jet", "jet_velocity_peak_m_per_s"), ("mean TPD", "tpd_mean_mmHg"), ("AVA", "ava_cm2"))
+
+
+def grade_table(found: dict[tuple[str, str], dict[str, Any]]) -> list[str]:
+    """Each result's clinical grade per metric (:func:`solver.metrics.grading.grade_all`) against its
+    case's, and whether it is in its grade on both the jet and the mean TPD."""
+    if not found:
+        return []
+    lines = ["## Grades", "", "Each metric's clinical grade (REFERENCE.md's thresholds) against the case's "
+             "own; **bold**: in its grade.", "",
+             "| level | case | " + " | ".join(n for n, _ in GRADED) + " | jet and mean TPD in grade |",
+             "|---|---|" + "---|" * (len(GRADED) + 1)]
+    for level in LEVELS:
+        for case in CASES:
+            if (level, case) not in found:
+                continue
+            per = found[(level, case)].get("grades", {}).get("per_metric", {})
+            cells = [f"**{per[k]}**" if per.get(k) == case else per.get(k, "—") for _, k in GRADED]
+            both = all(per.get(k) == case for _, k in GRADED[:2])
+            lines.append(f"| {level} | {case} | " + " | ".join(cells) + f" | {'yes' if both else 'no'} |")
+    return lines + [""]
 
 
 def main() -> None:

@@ -29,3 +29,22 @@ def test_page_sets_runs_beside_the_paper_and_the_0d_level(tmp_path):
     assert "| peak jet velocity (m/s) | 1.40 | 4.10 | yes |" in trend
     assert "| AVA by continuity (cm^2) | 2.90 | 0.60 | yes |" in trend
     assert "| geometric AVA (cm^2) | — | — | no |" in trend  # missing numbers are dashes, never a rise
+
+
+def test_grades_table_marks_each_case_in_or_out_of_its_grade_per_level(tmp_path):
+    def graded(jet: float, tpd: float, ava: float) -> dict:
+        from solver.metrics.grading import grade_all
+
+        s = _summary(jet, tpd, ava)
+        s["grades"] = grade_all(s["metrics"])
+        return s
+
+    (tmp_path / "3d-coarse-mild.json").write_text(json.dumps(graded(3.4, 17.0, 1.24)))
+    (tmp_path / "3d-medium-mild.json").write_text(json.dumps(graded(2.8, 15.0, 1.6)))
+    (tmp_path / "3d-medium-moderate.json").write_text(json.dumps(graded(3.5, 25.0, 1.2)))
+    page = V.render(tmp_path)
+    grades = page.split("## Grades")[1]
+    assert "| 3d-coarse | mild | moderate | **mild** | moderate | no |" in grades
+    assert "| 3d-medium | mild | **mild** | **mild** | **mild** | yes |" in grades
+    assert "| 3d-medium | moderate | **moderate** | **moderate** | **moderate** | yes |" in grades
+    assert "## With severity (3d-medium)" in page and "## With severity (3d-coarse)" not in page  # one case
