@@ -1,11 +1,11 @@
 """The LV tension's force-velocity relation against the isometric tension: the normal case's first systole.
 
 Runs the left-heart scene as the heart levels build it (2.5 mm, the aortic side's hydraulic offset,
-normal valve, from rest) to ``--until`` seconds once per variant of
+the normal valve unless ``--case``, from rest) to ``--until`` seconds once per variant of
 :class:`solver.coupling.heart_scene.HeartSceneParameters` and measures its first systole
 (:func:`solver.metrics.beat3d.window_metrics`): the ejection's length, the volume it ejects, its peak
 flow, the peak jet, the peak LV and aortic pressures, the mean TPD. A variant is ``label:key=value,...``
-(``label:`` alone is the scene's defaults). Usage::
+(``label:`` alone is the scene's defaults); ``--case`` picks the valve. Usage::
 
     PYTHONPATH=. .venv/bin/python benchmarks/heart_force_velocity.py
 
@@ -27,7 +27,7 @@ VARIANTS = ("isometric:tension_vmax_per_s=0,lv_k_ta_kPa=60", "v_max 5:tension_vm
             "defaults:")
 #: what is reported of each first systole (window_metrics' names)
 KEYS = ("ejection_time_s", "stroke_volume_systolic_mL", "jet_velocity_peak_m_per_s", "tpd_mean_mmHg",
-        "lv_pressure_peak_mmHg", "aortic_pressure_systolic_mmHg", "ava_continuity_cm2")
+        "lv_pressure_peak_mmHg", "aortic_pressure_systolic_mmHg", "ava_continuity_cm2", "ava_geometric_cm2")
 
 
 def parse_variant(text: str) -> tuple[str, dict[str, float]]:
@@ -45,7 +45,8 @@ def parse_variant(text: str) -> tuple[str, dict[str, float]]:
     return label, kw
 
 
-def first_systole(label: str, overrides: dict[str, float], until_s: float, spacing_mm: float) -> dict:
+def first_systole(label: str, overrides: dict[str, float], until_s: float, spacing_mm: float,
+                  severity: str = "normal") -> dict:
     from solver.case import Case
     from solver.coupling.heart_level import HYDRAULIC_OFFSET_CELLS
     from solver.coupling.heart_run import run_heart
@@ -54,13 +55,16 @@ def first_systole(label: str, overrides: dict[str, float], until_s: float, spaci
 
     params = HeartSceneParameters(spacing_mm=spacing_mm, aortic_hydraulic_offset_cells=HYDRAULIC_OFFSET_CELLS,
                                   **overrides)  # type: ignore[arg-type]
-    run = run_heart(Case(severity="normal"), beats=until_s, params=params)  # 60 bpm: one beat is 1 s
+    run = run_heart(Case(severity=severity), beats=until_s, params=params)  # 60 bpm: one beat is 1 s
     s = run.series()
     r_a = 0.5e-3 * run.scene.heart.params.aortic_diameter_mm  # the LVOT area as the heart level takes it
     m = window_metrics(s, float(s["t_s"][-1]), lvot_area_m2=math.pi * r_a * r_a)["metrics"]
-    return {"label": label, "overrides": overrides, "lv_k_ta_kPa": params.lv_k_ta_kPa,
+    # the aortic cusps' mean opening coordinate (1: fully open) while the valve passes forward flow
+    ejecting = s["q_av_m3_per_s"] > 0.05 * float(np.max(s["q_av_m3_per_s"]))
+    return {"label": label, "case": severity, "overrides": overrides, "lv_k_ta_kPa": params.lv_k_ta_kPa,
             "tension_vmax_per_s": params.tension_vmax_per_s, "until_s": until_s, "spacing_mm": spacing_mm,
             "peak_q_av_mL_per_s": 1e6 * float(np.max(s["q_av_m3_per_s"])),
+            "aortic_opening_mean": float(np.mean(s["q_aortic"][ejecting])),
             **{k: m.get(k, math.nan) for k in KEYS}}
 
 
@@ -70,22 +74,23 @@ def main() -> None:
     ap.add_argument("--until", type=float, default=0.5,
                     help="seconds from rest (the first systole ends about 0.47)")
     ap.add_argument("--spacing-mm", type=float, default=2.5)
+    ap.add_argument("--case", default="normal", choices=("normal", "mild", "moderate", "severe"))
     ap.add_argument("--out", type=Path, default=OUT)
     a = ap.parse_args()
     variants = [parse_variant(v) for v in a.variants]
     n = len(variants)
     with ProcessPoolExecutor(max_workers=min(2, n)) as pool:
         runs = list(pool.map(first_systole, [v[0] for v in variants], [v[1] for v in variants],
-                             [a.until] * n, [a.spacing_mm] * n))
+                             [a.until] * n, [a.spacing_mm] * n, [a.case] * n))
     print(f"{'variant':12s} {'k_Ta':>5s} {'v_max':>5s} {'eject ms':>8s} {'SV mL':>6s} {'Q peak':>6s} "
-          f"{'jet':>5s} {'TPD':>5s} {'LV':>5s} {'Ao':>5s} {'AVA':>5s}")
+          f"{'jet':>5s} {'TPD':>5s} {'LV':>5s} {'Ao':>5s} {'AVA':>5s} {'GOA':>5s} {'open':>5s}")
     for r in runs:
         print(f"{r['label']:12s} {r['lv_k_ta_kPa']:5.0f} {r['tension_vmax_per_s']:5.1f} "
               f"{1e3 * r['ejection_time_s']:8.0f} {r['stroke_volume_systolic_mL']:6.1f} "
               f"{r['peak_q_av_mL_per_s']:6.0f} {r['jet_velocity_peak_m_per_s']:5.2f} "
               f"{r['tpd_mean_mmHg']:5.1f} "
               f"{r['lv_pressure_peak_mmHg']:5.0f} {r['aortic_pressure_systolic_mmHg']:5.0f} "
-              f"{r['ava_continuity_cm2']:5.2f}")
+              f"{r['ava_continuity_cm2']:5.2f} {r['ava_geometric_cm2']:5.2f} {r['aortic_opening_mean']:5.2f}")
     a.out.write_text(json.dumps(runs, indent=1, allow_nan=True) + "\n")
 
 

@@ -51,6 +51,7 @@ from solver.coupling.heart_sensors import DiscFlux, PointProbes, region_mask
 from solver.coupling.heart_valves import HeartValves
 from solver.coupling.heart_walls import WallShell, open_end, shell_mask
 from solver.coupling.immersed_solid import ImmersedSolid
+from solver.coupling.valve_in_root import OPENING_PRESSURE_MMHG
 from solver.electrophysiology.heart import HeartEP, HeartEPParameters
 from solver.electrophysiology.tension import NashPanfilovParams
 from solver.errors import InputError
@@ -119,6 +120,10 @@ class HeartSceneParameters:
     #: 0.15, 0.15, 0.21), and pulling the severe case in to 0.6 narrowed its jet from 3.61 to 2.36 m/s:
     #: so only the normal valve is pulled in (to 0.6 at 2.5 mm, 0.7 at 2.0)
     aortic_open_clearance_cells: float = 0.6
+    #: the pressure difference that holds an aortic cusp fully open at stiffness scale 1 (its hinge's
+    #: calibration, times the Case's stiffness scale; HeartValves): the valve level's value, calibrated
+    #: there on the regurgitant fraction (solver.coupling.valve_in_root.OPENING_PRESSURE_MMHG)
+    aortic_opening_pressure_mmHg: float = OPENING_PRESSURE_MMHG
     #: the myocardium's tissue drag (ImmersedSolid.set_drag): the fraction of the blood's motion
     #: relative to the tissue's taken out every substep inside the wall and within a kernel width of it
     #: (0: none). Severe case from rest to 0.5 s at 2.5 mm: free (0), the LV's pressure stopped at 117
@@ -157,8 +162,13 @@ class HeartSceneParameters:
     #: from the root to the outlet plug (fitted inertance 8.6e5 Pa s^2/m^3) raised the normal LV 50-80
     #: mmHg above its aorta in the acceleration and made a 249 mmHg water-hammer at the aortic closure
     aorta_compliance_mL_per_mmHg: float = 0.5
-    #: the wall's viscous resistance in series with that compliance (mmHg s/mL)
-    aorta_wall_resistance_mmHg_s_per_mL: float = 0.0
+    #: the wall's viscous resistance in series with that compliance (mmHg s/mL): the 0D model's
+    #: characteristic impedance Zc (ModelParams), what the aorta's input impedance tends to at high
+    #: frequency. With 0 the root saw a bare compliance and the valve's opening let a burst through:
+    #: the mild case's first systole from rest at 2.5 mm (benchmarks/heart_force_velocity.py --case mild)
+    #: peaked at 492 mL/s 20 ms after the opening, jet 3.15 m/s; 0.07: 414 mL/s, jet 2.71 m/s, aortic
+    #: pressure over the ejection 97 -> 101 mmHg; 0.15: 387 mL/s, 2.67 m/s, 113 mmHg
+    aorta_wall_resistance_mmHg_s_per_mL: float = 0.07
     venous_pressure_mmHg: float = 8.0
     #: the pulmonary veins' resistance as a multiple of the 0D model's
     vein_resistance_scale: float = 1.0
@@ -218,6 +228,10 @@ class HeartSceneParameters:
         if not (isinstance(a, (int, float)) and 0.05 <= a <= 10.0):
             raise InputError("tension_hill_curvature must be between 0.05 and 10.",
                              field="tension_hill_curvature")
+        po = self.aortic_opening_pressure_mmHg
+        if not (isinstance(po, (int, float)) and 0.5 <= po <= 50.0):
+            raise InputError("aortic_opening_pressure_mmHg must be between 0.5 and 50.",
+                             field="aortic_opening_pressure_mmHg")
         c = self.aortic_open_clearance_cells
         if not (isinstance(c, (int, float)) and 0.0 <= c <= 3.0):
             raise InputError("aortic_open_clearance_cells must be between 0 and 3.",
@@ -515,6 +529,7 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
         fluid.add_forcing(WallShell(box, channel | shell.cells, fraction=p.channel_damping, exclude=shell))
     valves = HeartValves(heart, case, box, RHO_BLOOD,
                          aortic_open_clearance_cells=p.aortic_open_clearance_cells,
+                         aortic_opening_pressure_mmHg=p.aortic_opening_pressure_mmHg,
                          blocked_fraction=built_blocked_fraction(p, case.resolved_blocked_fraction))
     ib = ImmersedBoundary(box, [*rigid, *valves.bodies], iterations=p.ib_iterations,
                           density_kg_per_m3=RHO_BLOOD)

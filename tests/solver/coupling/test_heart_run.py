@@ -77,7 +77,8 @@ def test_bad_inputs_and_divergence():
                 {"tension_vmax_per_s": 0.05}, {"tension_hill_curvature": 0.0},
                 {"aortic_open_clearance_cells": -0.5}, {"aorta_compliance_mL_per_mmHg": 1.5},
                 {"aorta_compliance_mL_per_mmHg": -0.1}, {"aorta_wall_resistance_mmHg_s_per_mL": -1.0},
-                {"aortic_hydraulic_offset_cells": -0.1}, {"aortic_hydraulic_offset_cells": 2.5}):
+                {"aortic_hydraulic_offset_cells": -0.1}, {"aortic_hydraulic_offset_cells": 2.5},
+                {"aortic_opening_pressure_mmHg": 0.0}):
         with pytest.raises(InputError) as err:
             HeartSceneParameters(**bad)  # type: ignore[arg-type]
         assert err.value.field == next(iter(bad)), bad
