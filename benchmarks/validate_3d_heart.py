@@ -1,7 +1,8 @@
 """Validate the coupled left heart (``3d-coarse``, ``3d-medium``) against the paper's table and the 0D level.
 
 Runs each case at each level through :func:`solver.run.simulate` (two beats from rest, the first
-discarded; checkpointed, so an interrupted validation resumes), keeps each result's summary as JSON in
+discarded; checkpointed under the level's model fingerprint, so an interrupted validation resumes,
+and never from a run made under other defaults), keeps each result's summary as JSON in
 ``--results`` (default ``benchmarks/data/heart3d``) with its result file (``.h5``, not kept in git:
 ``--pictures`` renders from it), and writes ``docs/validation-3d.md`` from every
 summary found there beside the paper's table (``solver/data/paper_table.json``) and the 0D level run
@@ -24,11 +25,16 @@ import time
 from pathlib import Path
 from typing import Any
 
+from solver import fidelity
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "data" / "heart3d"
 DOC = ROOT / "docs" / "validation-3d.md"
 CASES = ("normal", "mild", "moderate", "severe")
 LEVELS = ("3d-coarse", "3d-medium")
+#: said of a kept result not known to be made under the level's current model defaults
+#: (:meth:`solver.fidelity.FidelityLevel.model_fingerprint`)
+STALE = "Not known to be made under the level's current model defaults"
 
 #: (label, our metric key, paper table key or None, unit format)
 ROWS = (
@@ -71,16 +77,38 @@ def run_one(level: str, case_label: str, results: Path) -> dict[str, Any]:
             last[0] = now
             print(f"  {level} {case_label}: {100 * fraction:5.1f} % ({stage}), {now - t0:.0f} s", flush=True)
 
-    res = simulate(Case(severity=case_label), level, progress=progress,
-                   checkpoint_path=_path(results, level, case_label, ".ckpt.npz"))
+    fingerprint = fidelity.get(level).model_fingerprint()
+    # named by the fingerprint: never resumed under other defaults
+    checkpoint = _path(results, level, case_label, f".{fingerprint}.ckpt.npz")
+    res = simulate(Case(severity=case_label), level, progress=progress, checkpoint_path=checkpoint)
     write_result(res, _path(results, level, case_label, ".h5"))  # its fields, for --pictures
     summary = res.summary()
     summary["generated_at"] = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
     summary["machine"] = provenance(time.perf_counter() - t0)
+    summary["model_fingerprint"] = fingerprint
     out = _path(results, level, case_label, ".json")
     out.write_text(json.dumps(summary, indent=1, default=float, allow_nan=True) + "\n")
-    _path(results, level, case_label, ".ckpt.npz").unlink(missing_ok=True)
+    checkpoint.unlink(missing_ok=True)
     return summary
+
+
+def model_fingerprint_of(results: Path, level: str, case_label: str, summary: dict[str, Any]) -> str | None:
+    """The model fingerprint a kept result was made under: the summary's, or, for a summary written before
+    it kept one, the one whose address is its result file's ``case_hash`` (None if neither tells)."""
+    if "model_fingerprint" in summary:
+        return str(summary["model_fingerprint"])
+    h5 = _path(results, level, case_label, ".h5")
+    if not h5.exists() or "inputs" not in summary:
+        return None
+    import h5py
+
+    from solver.case import Case
+
+    with h5py.File(h5, "r") as f:
+        stored = str(f.attrs.get("case_hash", ""))
+    case = Case.from_dict({k: v for k, v in summary["inputs"].items() if v is not None})
+    current = fidelity.get(level).model_fingerprint()
+    return current if fidelity.address(case, level, summary["solver_version"]) == stored else None
 
 
 def summary_from_checkpoint(path: Path, level: str, case_label: str, discard_beats: int) -> dict[str, Any]:
@@ -109,7 +137,9 @@ def summary_from_checkpoint(path: Path, level: str, case_label: str, discard_bea
         out = window_metrics(series, t_end, lvot_area_m2=area)
         kind = (f"FIRST SYSTOLE ONLY: the record of a run from rest that stopped at {t_end:.3f} s, before "
                 "its first beat ended (no periodic state; diastolic and whole-beat numbers cover the record)")
-    return {"metrics": out["metrics"], "grades": out["grades"],
+    parts = path.name.split(".")  # run_one's checkpoints: <level>-<case>.<model fingerprint>.ckpt.npz
+    made = {"model_fingerprint": parts[1]} if len(parts) == 4 and parts[2:] == ["ckpt", "npz"] else {}
+    return {**made, "metrics": out["metrics"], "grades": out["grades"],
             "convergence": {"kind": kind, "fluid_steps": int(len(series["t_s"])),
                             "resolution_mm": RESOLUTIONS_MM[level], "dt_mean_us": float(1e6 * dt_s.mean()),
                             "simulated_s": t_end},
@@ -169,6 +199,8 @@ def render(results: Path) -> str:
             p = _path(results, level, case, ".json")
             if p.exists():
                 found[(level, case)] = json.loads(p.read_text())
+                made = model_fingerprint_of(results, level, case, found[(level, case)])
+                found[(level, case)]["_current"] = made == fidelity.get(level).model_fingerprint()
     zero = {c: simulate(Case(severity=c), "0d").metrics for c in CASES}
     cmd = "PYTHONPATH=. .venv/bin/python benchmarks/validate_3d_heart.py --render-only"
     lines = ["# Validation of the coupled left heart (issue #8)", "", f"<!-- generated by: {cmd} -->", "",
@@ -196,9 +228,10 @@ def render(results: Path) -> str:
             conv = s.get("convergence", {})
             grades = ", ".join(f"{k}: {v}" for k, v in g.items() if isinstance(v, str))
             cost = (f", {conv['cpu_s_per_beat']:.0f} CPU-s per beat" if "cpu_s_per_beat" in conv else "")
+            stale = "" if s["_current"] else f" **{STALE}.**"
             lines += ["", f"- `{lv}`: {conv.get('kind', '')}. Grades: {grades.rstrip('.') or '—'}. "
                           f"{conv.get('fluid_steps', '?')} fluid steps{cost}; "
-                          f"kept {s.get('generated_at', '?')}."]
+                          f"kept {s.get('generated_at', '?')}.{stale}"]
         lines.append("")
         pics = [p for p in (_picture(case, a) for a in PICTURES) if p.exists()]
         if pics:
@@ -209,7 +242,8 @@ def render(results: Path) -> str:
         have = [c for c in CASES if (level, c) in found]
         if len(have) < 2:
             continue
-        lines += [f"## With severity ({level})", "", "| quantity | " + " | ".join(have) + " | rises? |",
+        heads = [c if found[(level, c)]["_current"] else f"{c} (other defaults)" for c in have]
+        lines += [f"## With severity ({level})", "", "| quantity | " + " | ".join(heads) + " | rises? |",
                   "|---|" + "---|" * (len(have) + 1)]
         for label, key, _p, fmt in ROWS[:7]:
             vals = [found[(level, c)]["metrics"].get(key, math.nan) for c in have]
@@ -243,7 +277,8 @@ def grade_table(found: dict[tuple[str, str], dict[str, Any]]) -> list[str]:
             per = found[(level, case)].get("grades", {}).get("per_metric", {})
             cells = [f"**{per[k]}**" if per.get(k) == case else per.get(k, "—") for _, k in GRADED]
             both = all(per.get(k) == case for _, k in GRADED[:2])
-            lines.append(f"| {level} | {case} | " + " | ".join(cells) + f" | {'yes' if both else 'no'} |")
+            label = case if found[(level, case)]["_current"] else f"{case} (other defaults)"
+            lines.append(f"| {level} | {label} | " + " | ".join(cells) + f" | {'yes' if both else 'no'} |")
     return lines + [""]
 
 

@@ -32,19 +32,56 @@ def test_page_sets_runs_beside_the_paper_and_the_0d_level(tmp_path):
 
 
 def test_grades_table_marks_each_case_in_or_out_of_its_grade_per_level(tmp_path):
-    def graded(jet: float, tpd: float, ava: float) -> dict:
+    def graded(level: str, jet: float, tpd: float, ava: float) -> dict:
+        from solver import fidelity
         from solver.metrics.grading import grade_all
 
         s = _summary(jet, tpd, ava)
         s["grades"] = grade_all(s["metrics"])
+        s["model_fingerprint"] = fidelity.get(level).model_fingerprint()
         return s
 
-    (tmp_path / "3d-coarse-mild.json").write_text(json.dumps(graded(3.4, 17.0, 1.24)))
-    (tmp_path / "3d-medium-mild.json").write_text(json.dumps(graded(2.8, 15.0, 1.6)))
-    (tmp_path / "3d-medium-moderate.json").write_text(json.dumps(graded(3.5, 25.0, 1.2)))
+    (tmp_path / "3d-coarse-mild.json").write_text(json.dumps(graded("3d-coarse", 3.4, 17.0, 1.24)))
+    (tmp_path / "3d-medium-mild.json").write_text(json.dumps(graded("3d-medium", 2.8, 15.0, 1.6)))
+    (tmp_path / "3d-medium-moderate.json").write_text(json.dumps(graded("3d-medium", 3.5, 25.0, 1.2)))
     page = V.render(tmp_path)
     grades = page.split("## Grades")[1]
     assert "| 3d-coarse | mild | moderate | **mild** | moderate | no |" in grades
     assert "| 3d-medium | mild | **mild** | **mild** | **mild** | yes |" in grades
     assert "| 3d-medium | moderate | **moderate** | **moderate** | **moderate** | yes |" in grades
     assert "## With severity (3d-medium)" in page and "## With severity (3d-coarse)" not in page  # one case
+
+
+def test_results_not_made_under_the_current_defaults_are_marked(tmp_path):
+    from solver import fidelity
+
+    current = _summary(2.8, 15.0, 1.6)
+    current["model_fingerprint"] = fidelity.get("3d-coarse").model_fingerprint()
+    old = _summary(3.4, 17.0, 1.24)
+    old["model_fingerprint"] = "0" * 16
+    (tmp_path / "3d-coarse-mild.json").write_text(json.dumps(current))
+    (tmp_path / "3d-coarse-moderate.json").write_text(json.dumps(old))
+    (tmp_path / "3d-coarse-severe.json").write_text(json.dumps(_summary(4.5, 45.0, 0.6)))  # none recorded
+    page = V.render(tmp_path)
+    mild, moderate = page.split("## mild")[1].split("## moderate")
+    assert V.STALE not in mild and V.STALE in moderate and V.STALE in page.split("## severe")[1]
+    assert "| quantity | mild | moderate (other defaults) | severe (other defaults) | rises? |" in page
+
+
+def test_a_summary_without_its_fingerprint_takes_it_from_its_result_files_address(tmp_path):
+    import h5py
+
+    from solver import __version__, fidelity
+    from solver.case import Case
+
+    s = _summary(2.8, 15.0, 1.6)
+    s["inputs"], s["solver_version"] = Case(severity="mild").to_dict(), __version__
+    h5 = tmp_path / "3d-coarse-mild.h5"
+    with h5py.File(h5, "w") as f:
+        f.attrs["case_hash"] = fidelity.address(Case(severity="mild"), "3d-coarse", __version__)
+    made = V.model_fingerprint_of(tmp_path, "3d-coarse", "mild", s)
+    assert made == fidelity.get("3d-coarse").model_fingerprint()
+    with h5py.File(h5, "w") as f:
+        f.attrs["case_hash"] = Case(severity="mild").content_hash("3d-coarse", __version__)  # older address
+    assert V.model_fingerprint_of(tmp_path, "3d-coarse", "mild", s) is None
+    assert V.model_fingerprint_of(tmp_path, "3d-coarse", "normal", s) is None  # no result file
