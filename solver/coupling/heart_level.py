@@ -70,17 +70,22 @@ def scene_parameters(spacing_mm: float) -> HeartSceneParameters:
 def model_defaults(fidelity: str) -> dict[str, Any]:
     """What shapes a heart level's result besides the Case
     (:attr:`solver.fidelity.FidelityLevel.model_defaults`): the scene's parameters (anatomy included),
-    the EP set-up with its ionic models' parameters, the lumped ends' defaults and the beats run."""
+    the EP set-up with its ionic models' parameters, the valves' calibration, the lumped ends' defaults
+    and the beats run."""
     from dataclasses import asdict
 
     from solver.circulation.parameters import ModelParams
+    from solver.coupling import heart_valves as hv
     from solver.electrophysiology.heart import HeartEPParameters
     from solver.electrophysiology.ionic import get_ionic_model
 
     ep = HeartEPParameters()
     ionic = {m: get_ionic_model(m).params for m in (ep.lv_ionic_model, ep.la_ionic_model)}
+    valves = {"mitral_opening_pressure_mmHg": hv.MITRAL_OPENING_PRESSURE_MMHG,
+              "added_mass_factor": hv.ADDED_MASS_FACTOR, "added_damping_velocity": hv.ADDED_DAMPING_VELOCITY,
+              "damping_ratio": hv.DAMPING_RATIO}
     return {"scene": asdict(scene_parameters(RESOLUTIONS_MM[fidelity])), "ep": asdict(ep), "ionic": ionic,
-            "ends": asdict(ModelParams()), "beats": BEATS}
+            "valves": valves, "ends": asdict(ModelParams()), "beats": BEATS}
 
 
 def run_heart_level(case: Case, fidelity: str, spacing_mm: float, progress: ProgressFn | None = None,

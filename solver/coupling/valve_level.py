@@ -146,11 +146,14 @@ def run_valve_level(case: Case, fidelity: str, resolution_mm: float, progress: P
 
 def model_defaults(fidelity: str) -> dict[str, Any]:
     """What shapes a valve level's result besides the Case
-    (:attr:`solver.fidelity.FidelityLevel.model_defaults`): its resolution, the scene's configuration
-    and its 0D driver's defaults."""
+    (:attr:`solver.fidelity.FidelityLevel.model_defaults`): its resolution, the scene's configuration,
+    the cusps' calibration and its 0D driver's defaults."""
     from solver.circulation.run import model_defaults as driver_defaults
+    from solver.coupling import valve_in_root as v
 
-    return {"resolution_mm": RESOLUTIONS_MM[fidelity], "scene": SCENE_OPTIONS,
+    cusps = {"opening_pressure_mmHg": v.OPENING_PRESSURE_MMHG, "added_mass_factor": v.ADDED_MASS_FACTOR,
+             "added_damping_velocity": v.ADDED_DAMPING_VELOCITY, "damping_ratio": v.DAMPING_RATIO}
+    return {"resolution_mm": RESOLUTIONS_MM[fidelity], "scene": SCENE_OPTIONS, "cusps": cusps,
             "driver": driver_defaults("0d")}
 
 
