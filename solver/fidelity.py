@@ -172,9 +172,10 @@ OUTPUTS_3D_HEART = frozenset({
 #: error (``make validate`` writes them): they run from the CLI and the tests.
 _HEART_LIMITS = (
     "NOT YET VALIDATED (issue #8 open; not offered to jobs): at 2.5 mm the aortic side is built 0.6 cells "
-    "wider than asked against its diffuse walls, which still narrow it (the normal valve's effective area "
-    "1.5 cm^2), so the jets of the normal, mild and moderate valves are a grade too fast (the mean TPD "
-    "of mild, moderate and severe is in its grade); the severe jet is barely resolved; "
+    "wider than asked against its diffuse walls, which with the leaflets' still narrow the effective "
+    "orifice to about half the geometric one (at 2.0 mm as well): the mild and moderate jets and mean TPD "
+    "are in their grade, the normal jet is too fast and the AVA by continuity a grade too severe; "
+    "the severe jet is barely resolved; "
     "the aorta's wall is rigid with its compliance as a sink over the lumen; the rigid LA, aorta "
     "and base walls are diffuse immersed boundaries; "
     "the valve plane is fixed, the leaflets are reduced-order (one opening coordinate each); two beats "
