@@ -92,25 +92,6 @@ def run_one(level: str, case_label: str, results: Path) -> dict[str, Any]:
     return summary
 
 
-def model_fingerprint_of(results: Path, level: str, case_label: str, summary: dict[str, Any]) -> str | None:
-    """The model fingerprint a kept result was made under: the summary's, or, for a summary written before
-    it kept one, the one whose address is its result file's ``case_hash`` (None if neither tells)."""
-    if "model_fingerprint" in summary:
-        return str(summary["model_fingerprint"])
-    h5 = _path(results, level, case_label, ".h5")
-    if not h5.exists() or "inputs" not in summary:
-        return None
-    import h5py
-
-    from solver.case import Case
-
-    with h5py.File(h5, "r") as f:
-        stored = str(f.attrs.get("case_hash", ""))
-    case = Case.from_dict({k: v for k, v in summary["inputs"].items() if v is not None})
-    current = fidelity.get(level).model_fingerprint()
-    return current if fidelity.address(case, level, summary["solver_version"]) == stored else None
-
-
 def summary_from_checkpoint(path: Path, level: str, case_label: str, discard_beats: int) -> dict[str, Any]:
     """A summary from the records kept in a run's checkpoint (a run that stopped or diverged): over the
     whole beats recorded after the first ``discard_beats`` (:func:`solver.metrics.beat3d.beat_metrics`),
@@ -199,7 +180,7 @@ def render(results: Path) -> str:
             p = _path(results, level, case, ".json")
             if p.exists():
                 found[(level, case)] = json.loads(p.read_text())
-                made = model_fingerprint_of(results, level, case, found[(level, case)])
+                made = found[(level, case)].get("model_fingerprint")  # run_one's (absent: not known)
                 found[(level, case)]["_current"] = made == fidelity.get(level).model_fingerprint()
     zero = {c: simulate(Case(severity=c), "0d").metrics for c in CASES}
     cmd = "PYTHONPATH=. .venv/bin/python benchmarks/validate_3d_heart.py --render-only"

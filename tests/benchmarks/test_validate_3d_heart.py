@@ -67,21 +67,3 @@ def test_results_not_made_under_the_current_defaults_are_marked(tmp_path):
     assert V.STALE not in mild and V.STALE in moderate and V.STALE in page.split("## severe")[1]
     assert "| quantity | mild | moderate (other defaults) | severe (other defaults) | rises? |" in page
 
-
-def test_a_summary_without_its_fingerprint_takes_it_from_its_result_files_address(tmp_path):
-    import h5py
-
-    from solver import __version__, fidelity
-    from solver.case import Case
-
-    s = _summary(2.8, 15.0, 1.6)
-    s["inputs"], s["solver_version"] = Case(severity="mild").to_dict(), __version__
-    h5 = tmp_path / "3d-coarse-mild.h5"
-    with h5py.File(h5, "w") as f:
-        f.attrs["case_hash"] = fidelity.address(Case(severity="mild"), "3d-coarse", __version__)
-    made = V.model_fingerprint_of(tmp_path, "3d-coarse", "mild", s)
-    assert made == fidelity.get("3d-coarse").model_fingerprint()
-    with h5py.File(h5, "w") as f:
-        f.attrs["case_hash"] = Case(severity="mild").content_hash("3d-coarse", __version__)  # older address
-    assert V.model_fingerprint_of(tmp_path, "3d-coarse", "mild", s) is None
-    assert V.model_fingerprint_of(tmp_path, "3d-coarse", "normal", s) is None  # no result file
