@@ -73,11 +73,11 @@ def _stored_fingerprints() -> dict[str, str]:
     return dict(json.loads(FINGERPRINT_FILE.read_text())["fingerprints"])
 
 
-def write_fingerprints(path: Path | None = None) -> dict[str, str]:
-    """Compute every registered level's fingerprint and write :data:`FINGERPRINT_FILE` (or ``path``)."""
+def write_fingerprints() -> dict[str, str]:
+    """Compute every registered level's fingerprint and write :data:`FINGERPRINT_FILE`."""
     prints = {name: compute_fingerprint(level) for name, level in sorted(REGISTRY.items())}
     doc = {"generated_by": "python -m solver.fidelity --write-fingerprints", "fingerprints": prints}
-    (path or FINGERPRINT_FILE).write_text(json.dumps(doc, indent=1) + "\n")
+    FINGERPRINT_FILE.write_text(json.dumps(doc, indent=1) + "\n")
     _stored_fingerprints.cache_clear()
     return prints
 

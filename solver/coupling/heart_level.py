@@ -76,14 +76,13 @@ def model_defaults(fidelity: str) -> dict[str, Any]:
 
     from solver.circulation.parameters import ModelParams
     from solver.coupling import heart_valves as hv
+    from solver.coupling.valve_in_root import cusp_constants
     from solver.electrophysiology.heart import HeartEPParameters
     from solver.electrophysiology.ionic import get_ionic_model
 
     ep = HeartEPParameters()
     ionic = {m: get_ionic_model(m).params for m in (ep.lv_ionic_model, ep.la_ionic_model)}
-    valves = {"mitral_opening_pressure_mmHg": hv.MITRAL_OPENING_PRESSURE_MMHG,
-              "added_mass_factor": hv.ADDED_MASS_FACTOR, "added_damping_velocity": hv.ADDED_DAMPING_VELOCITY,
-              "damping_ratio": hv.DAMPING_RATIO}
+    valves = {"mitral_opening_pressure_mmHg": hv.MITRAL_OPENING_PRESSURE_MMHG, **cusp_constants()}
     return {"scene": asdict(scene_parameters(RESOLUTIONS_MM[fidelity])), "ep": asdict(ep), "ionic": ionic,
             "valves": valves, "ends": asdict(ModelParams()), "beats": BEATS}
 

@@ -121,6 +121,13 @@ ADDED_DAMPING_VELOCITY = 0.2
 #: was 7.0 / 6.2 / 4.1 / 3.2 % for 1.5 / 3 / 6 / 12 mmHg at 2.5 mm and 12.5 / 4.2 % for 3 / 6 at 2.0 mm
 #: (docs/validation-valve.md); 6 is the lowest tried below 5 % at both grids
 OPENING_PRESSURE_MMHG = 6.0
+
+
+def cusp_constants() -> dict[str, float]:
+    """The reduced-order cusps' coupling constants every scene with FSI cusps uses (for the levels'
+    model fingerprints, :attr:`solver.fidelity.FidelityLevel.model_defaults`)."""
+    return {"added_mass_factor": ADDED_MASS_FACTOR, "added_damping_velocity": ADDED_DAMPING_VELOCITY,
+            "damping_ratio": DAMPING_RATIO}
 #: Where the FSI cusps take their loads from: the direct-forcing reaction on their markers, or the
 #: LoadEvaluator's probes 1.5 and 3 cells off each face.
 FSI_LOAD_SOURCES = ("ib", "probes")

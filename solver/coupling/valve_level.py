@@ -151,8 +151,7 @@ def model_defaults(fidelity: str) -> dict[str, Any]:
     from solver.circulation.run import model_defaults as driver_defaults
     from solver.coupling import valve_in_root as v
 
-    cusps = {"opening_pressure_mmHg": v.OPENING_PRESSURE_MMHG, "added_mass_factor": v.ADDED_MASS_FACTOR,
-             "added_damping_velocity": v.ADDED_DAMPING_VELOCITY, "damping_ratio": v.DAMPING_RATIO}
+    cusps = {"opening_pressure_mmHg": v.OPENING_PRESSURE_MMHG, **v.cusp_constants()}
     return {"resolution_mm": RESOLUTIONS_MM[fidelity], "scene": SCENE_OPTIONS, "cusps": cusps,
             "driver": driver_defaults("0d")}
 
