@@ -4,7 +4,8 @@ Runs the left-heart scene as the heart levels build it (2.5 mm, the aortic side'
 the normal valve unless ``--case``, from rest) to ``--until`` seconds once per variant of
 :class:`solver.coupling.heart_scene.HeartSceneParameters` and measures its first systole
 (:func:`solver.metrics.beat3d.window_metrics`): the ejection's length, the volume it ejects, its peak
-flow, the peak jet, the peak LV and aortic pressures, the mean TPD. A variant is ``label:key=value,...``
+flow, the peak jet, the peak LV and aortic pressures, the mean TPD, and the volume the aorta lost to the
+bath through its wall from rest to the end (``aortic_leak_mL``). A variant is ``label:key=value,...``
 (``label:`` alone is the scene's defaults); ``--case`` picks the valve. Usage::
 
     PYTHONPATH=. .venv/bin/python benchmarks/heart_force_velocity.py
@@ -45,6 +46,22 @@ def parse_variant(text: str) -> tuple[str, dict[str, float]]:
     return label, kw
 
 
+def aortic_volumes(s: dict[str, np.ndarray]) -> dict[str, float]:
+    """Over a run's record (mL): the net volume through the aortic valve, out by the outlet and into the
+    aorta's compliance, and what the aorta lost to the bath through its wall (the first less the other
+    two; trapezoidal in time)."""
+    t = np.asarray(s["t_s"], dtype=float)
+
+    def vol(key: str) -> float:
+        q = np.asarray(s[key], dtype=float)
+        return 1e6 * float(np.sum(0.5 * (q[1:] + q[:-1]) * np.diff(t)))
+
+    out = {"aortic_valve_net_mL": vol("q_av_m3_per_s"), "outlet_mL": vol("q_out_m3_per_s"),
+           "aortic_wall_mL": vol("q_wall_m3_per_s")}
+    out["aortic_leak_mL"] = out["aortic_valve_net_mL"] - out["outlet_mL"] - out["aortic_wall_mL"]
+    return out
+
+
 def first_systole(label: str, overrides: dict[str, float], until_s: float, spacing_mm: float,
                   severity: str = "normal") -> dict:
     from solver.case import Case
@@ -65,7 +82,7 @@ def first_systole(label: str, overrides: dict[str, float], until_s: float, spaci
             "tension_vmax_per_s": params.tension_vmax_per_s, "until_s": until_s, "spacing_mm": spacing_mm,
             "peak_q_av_mL_per_s": 1e6 * float(np.max(s["q_av_m3_per_s"])),
             "aortic_opening_mean": float(np.mean(s["q_aortic"][ejecting])),
-            **{k: m.get(k, math.nan) for k in KEYS}}
+            **{k: m.get(k, math.nan) for k in KEYS}, **aortic_volumes(s)}
 
 
 def main() -> None:
@@ -83,14 +100,16 @@ def main() -> None:
         runs = list(pool.map(first_systole, [v[0] for v in variants], [v[1] for v in variants],
                              [a.until] * n, [a.spacing_mm] * n, [a.case] * n))
     print(f"{'variant':12s} {'k_Ta':>5s} {'v_max':>5s} {'eject ms':>8s} {'SV mL':>6s} {'Q peak':>6s} "
-          f"{'jet':>5s} {'TPD':>5s} {'LV':>5s} {'Ao':>5s} {'AVA':>5s} {'GOA':>5s} {'open':>5s}")
+          f"{'jet':>5s} {'TPD':>5s} {'LV':>5s} {'Ao':>5s} {'AVA':>5s} {'GOA':>5s} {'open':>5s} "
+          f"{'leak mL':>7s}")
     for r in runs:
         print(f"{r['label']:12s} {r['lv_k_ta_kPa']:5.0f} {r['tension_vmax_per_s']:5.1f} "
               f"{1e3 * r['ejection_time_s']:8.0f} {r['stroke_volume_systolic_mL']:6.1f} "
               f"{r['peak_q_av_mL_per_s']:6.0f} {r['jet_velocity_peak_m_per_s']:5.2f} "
               f"{r['tpd_mean_mmHg']:5.1f} "
               f"{r['lv_pressure_peak_mmHg']:5.0f} {r['aortic_pressure_systolic_mmHg']:5.0f} "
-              f"{r['ava_continuity_cm2']:5.2f} {r['ava_geometric_cm2']:5.2f} {r['aortic_opening_mean']:5.2f}")
+              f"{r['ava_continuity_cm2']:5.2f} {r['ava_geometric_cm2']:5.2f} {r['aortic_opening_mean']:5.2f} "
+              f"{r['aortic_leak_mL']:7.1f}")
     a.out.write_text(json.dumps(runs, indent=1, allow_nan=True) + "\n")
 
 

@@ -1,10 +1,11 @@
-"""``benchmarks/heart_force_velocity.py``: its variants parse, and a bad one stops with a sentence."""
+"""``benchmarks/heart_force_velocity.py``: its variants parse (a bad one stops with a sentence), its leak sums."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
-from benchmarks.heart_force_velocity import VARIANTS, parse_variant
+from benchmarks.heart_force_velocity import VARIANTS, aortic_volumes, parse_variant
 from solver.coupling.heart_scene import HeartSceneParameters
 
 
@@ -18,3 +19,14 @@ def test_variants_parse_into_scene_parameters():
     for bad in ("no-colon", ":lv_k_ta_kPa=1", "x:lv_k_ta_kPa", "x:lv_k_ta_kPa=fast"):
         with pytest.raises(SystemExit, match="variant"):
             parse_variant(bad)
+
+
+def test_the_aortic_leak_is_what_the_valve_let_in_less_the_outlet_and_the_compliance():
+    t = np.linspace(0.0, 0.5, 11)
+    ramp = t / 0.5  # trapezoids are exact on linear records
+    s = {"t_s": t, "q_av_m3_per_s": 200e-6 * ramp, "q_out_m3_per_s": np.full(11, 60e-6),
+         "q_wall_m3_per_s": -20e-6 * ramp}
+    v = aortic_volumes(s)
+    assert v["aortic_valve_net_mL"] == pytest.approx(50.0) and v["outlet_mL"] == pytest.approx(30.0)
+    assert v["aortic_wall_mL"] == pytest.approx(-5.0)  # the compliance gave volume back
+    assert v["aortic_leak_mL"] == pytest.approx(25.0)
