@@ -52,6 +52,7 @@ ROWS = (
     ("stroke volume (mL)", "stroke_volume_mL", None, "{:.0f}"),
     ("ejection fraction", "ejection_fraction", None, "{:.2f}"),
     ("aortic regurgitant fraction", "aortic_regurgitant_fraction", None, "{:.2f}"),
+    ("aortic inflow not leaving by the outlet (mL per beat)", "aortic_inflow_not_out_mL", None, "{:.1f}"),
     ("peak kinetic energy (mJ)", "kinetic_energy_systolic_peak_mJ", None, "{:.1f}"),
 )
 
@@ -165,6 +166,17 @@ def render_pictures(results: Path, level: str = "3d-coarse") -> list[Path]:
     return out
 
 
+def with_derived(metrics: dict[str, Any]) -> dict[str, Any]:
+    """``metrics`` with ``aortic_inflow_not_out_mL``: the forward volume through the aortic valve less the
+    regurgitant one and the outlet's (its cardiac output over the beat), i.e. what the aorta lost to the
+    bath through its wall plus what its compliance kept over the beat (NaN where a number is missing)."""
+    need = ("stroke_volume_forward_mL", "aortic_regurgitant_volume_mL", "cardiac_output_outlet_L_per_min",
+            "heart_rate_bpm")
+    v = [metrics.get(k, math.nan) for k in need]
+    out = (v[0] - v[1] - 1000.0 * v[2] / v[3]) if all(isinstance(x, (int, float)) for x in v) else math.nan
+    return {**metrics, "aortic_inflow_not_out_mL": out}
+
+
 def _fmt(fmt: str, v: Any) -> str:
     return fmt.format(v) if isinstance(v, (int, float)) and math.isfinite(v) else "—"
 
@@ -180,6 +192,7 @@ def render(results: Path) -> str:
             p = _path(results, level, case, ".json")
             if p.exists():
                 found[(level, case)] = json.loads(p.read_text())
+                found[(level, case)]["metrics"] = with_derived(found[(level, case)].get("metrics", {}))
                 made = found[(level, case)].get("model_fingerprint")  # run_one's (absent: not known)
                 found[(level, case)]["_current"] = made == fidelity.get(level).model_fingerprint()
     zero = {c: simulate(Case(severity=c), "0d").metrics for c in CASES}

@@ -67,3 +67,17 @@ def test_results_not_made_under_the_current_defaults_are_marked(tmp_path):
     assert V.STALE not in mild and V.STALE in moderate and V.STALE in page.split("## severe")[1]
     assert "| quantity | mild | moderate (other defaults) | severe (other defaults) | rises? |" in page
 
+
+
+def test_the_aortic_inflow_not_leaving_by_the_outlet_is_shown_per_beat(tmp_path):
+    s = _summary(2.9, 16.0, 1.25)
+    # 57.7 mL forward, 7.6 back, 2.4 L/min out at 60 bpm (40 mL per beat): 10.1 mL stayed or leaked
+    s["metrics"].update({"stroke_volume_forward_mL": 57.7, "aortic_regurgitant_volume_mL": 7.6,
+                         "cardiac_output_outlet_L_per_min": 2.4, "heart_rate_bpm": 60.0})
+    (tmp_path / "3d-coarse-mild.json").write_text(json.dumps(s))
+    (tmp_path / "3d-coarse-moderate.json").write_text(json.dumps(_summary(3.8, 29.0, 0.88)))
+    page = V.render(tmp_path)
+    mild = page.split("## mild")[1].split("## moderate")[0]
+    assert "| aortic inflow not leaving by the outlet (mL per beat) | 10.1 |" in mild
+    moderate = page.split("## moderate")[1]
+    assert "| aortic inflow not leaving by the outlet (mL per beat) | — |" in moderate  # numbers missing
