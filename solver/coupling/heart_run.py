@@ -111,7 +111,7 @@ class HeartRun:
             raise SolverDiverged(f"Kinetic energy is not finite at step {step}.", step=step, time_s=time_s,
                                  cause="nan")
         q = sc.valves.opening
-        goa = sc.valves.geometric_orifice_areas()["aortic"]
+        goa = sc.valves.geometric_orifice_areas(valves=("aortic",))["aortic"]
         q_in = sum(e.plug.flux(fl) for e in sc.inlets)
         vals = (time_s, dt_s, pr[0], pr[1], pr[2], s["mitral"].flux(fl), s["aortic"].flux(fl),
                 self.lv_volume(), s["v_la_m3"], ke, math.sqrt(float(sq[self._jet_mask].max())), goa,

@@ -264,8 +264,9 @@ class HeartValves:
                 del c.history[key][n:]
 
     # ---- metrics ----------------------------------------------------------------------------------
-    def geometric_orifice_areas(self, time_s: float | None = None, resolution: int = 400) -> dict[str, float]:
-        """Projected open area (m^2) of each valve's annulus disc at ``time_s``
+    def geometric_orifice_areas(self, time_s: float | None = None, resolution: int = 400,
+                                valves: tuple[str, ...] = tuple(VALVES)) -> dict[str, float]:
+        """Projected open area (m^2) of each of ``valves``' annulus disc at ``time_s``
         (:func:`solver.metrics.flow3d.geometric_orifice_area`)."""
         x = self.nodes(time_s)
         c_m, n_m, _, _, r_m = mitral_frame(self.heart)
@@ -273,7 +274,8 @@ class HeartValves:
                   "aortic": (aortic_annulus_centre_m(self.heart), np.array([0.0, 0.0, 1.0]),
                              0.5e-3 * self.heart.params.aortic_diameter_mm)}
         out = {}
-        for valve, ids in VALVES.items():
+        for valve in valves:
+            ids = VALVES[valve]
             offs = np.cumsum([0] + [len(x[i]) for i in ids])[:-1]
             verts = np.concatenate([x[i] for i in ids])
             tris = np.concatenate([self.cusps[i].faces + o for i, o in zip(ids, offs, strict=True)])

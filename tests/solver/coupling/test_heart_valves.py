@@ -90,6 +90,7 @@ def test_forward_pressure_opens_and_reverse_closes(heart, box):
     assert a0["mitral"] < 0.03 * math.pi * R_m ** 2 and a0["aortic"] < 0.05 * math.pi * R_a ** 2
     assert 0.6 < a1["mitral"] / (math.pi * R_m ** 2) < 0.75, "open mitral GOA (0.676 of the annulus)"
     assert a1["aortic"] / (math.pi * R_a ** 2) > 0.95, "normal aortic valve opens to the annulus"
+    assert v.geometric_orifice_areas(valves=("aortic",)) == {"aortic": a1["aortic"]}  # the run asks this
     # reverse: both valves close
     qs = run(v, s, -4.0 * MMHG, -15.0 * MMHG, 0.03)
     t_close = first_time(qs, lambda q: q <= 0.0)
