@@ -29,6 +29,16 @@ closed cusps let into the LV; 4 forcing sweeps unless said):
   45 instead of 83 mL/s at 40 ms. A second direct-forcing layer a cell behind the wall: 27 instead
   of 32 at 3.4 ms. A second projection after each step with the shell held again: no change.
 
+- No direct forcing on the aorta, the fluid held in every cell outside its lumen within 3 cells of its
+  surface (a staircase wall; mild case from rest, the first 20 ms): 37 mL/s lost to the bath at 75 mmHg
+  against 14 mL/s at 78 with the direct forcing, and 44 mL/s back through the closed cusps against 14.
+  With the shell's usual gaps (clear of the myocardium and of the other walls' forcing) the aortic
+  pressure fell to 45 mmHg within 10 ms, about 900 mL/s leaking through the gaps at the root. The
+  projection does not know the held faces: its increment (made by the compliance's sink, the plugs
+  and the moving myocardium every step) drives blood through them, and holding them again before the
+  next step does not take that volume back. Sealing them needs them in the projection's operator (a
+  masked Poisson solve, not one FFT).
+
 So the diffuse direct-forcing wall leaks under the aortic pressure at these grids whatever is held
 behind it, and what would seal it (holding the fluid at the wall itself) is unstable here.
 
