@@ -101,7 +101,8 @@ def summary_from_checkpoint(path: Path, level: str, case_label: str, discard_bea
     import numpy as np
 
     from solver.case import Case
-    from solver.coupling.heart_level import RESOLUTIONS_MM
+    from solver.coupling.heart_level import RESOLUTIONS_MM, scene_parameters
+    from solver.coupling.heart_scene import built_geometry
     from solver.metrics.beat3d import SERIES, beat_metrics, window_metrics
 
     case = Case(severity=case_label)
@@ -109,7 +110,8 @@ def summary_from_checkpoint(path: Path, level: str, case_label: str, discard_bea
         series = {k: np.asarray(z[f"rec_{k}"], dtype=float) for k in SERIES}
         dt_s = np.asarray(z["rec_dt_s"], dtype=float)
     period = 60.0 / case.heart_rate_bpm
-    area = float(np.pi * 0.01 ** 2)  # the 20 mm annulus
+    r_a = 0.5e-3 * built_geometry(scene_parameters(RESOLUTIONS_MM[level])).aortic_diameter_mm
+    area = float(np.pi * r_a * r_a)  # the built annulus, as the level's own run takes it
     t_end = float(series["t_s"][-1])
     if t_end >= (discard_beats + 1) * period:
         out = beat_metrics(series, period, discard_beats=discard_beats, lvot_area_m2=area)
