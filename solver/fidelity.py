@@ -173,11 +173,12 @@ OUTPUTS_3D_HEART = frozenset({
 _HEART_LIMITS = (
     "NOT YET VALIDATED (issue #8 open; not offered to jobs): at 2.5 mm the aortic side is built 0.6 cells "
     "wider than asked against its diffuse walls, which with the leaflets' still narrow the effective "
-    "orifice to about half the geometric one (at 2.0 mm as well): the mild and moderate jets and mean TPD "
-    "are in their grade, the normal jet is too fast and the AVA by continuity a grade too severe; "
-    "the severe jet is barely resolved; "
+    "orifice to about half the geometric one (at 2.0 mm as well): the mild, moderate and severe jets and "
+    "mean TPD are in their grade, the normal valve grades mild and the AVA by continuity a grade too "
+    "severe; the severe jet is barely resolved; "
     "the aorta's wall is rigid with its compliance as a sink over the lumen; the rigid LA, aorta "
-    "and base walls are diffuse immersed boundaries; "
+    "and base walls are diffuse immersed boundaries, and the aorta loses about 10 mL per beat through "
+    "its wall, so the aortic pressure is low (85-92 mmHg over the ejection, 60 in the severe case); "
     "the valve plane is fixed, the leaflets are reduced-order (one opening coordinate each); two beats "
     "from rest with the first discarded. See docs/left-heart.md and docs/validation-3d.md."
 )
