@@ -67,19 +67,19 @@ def geometric_orifice_area(vertices: np.ndarray, triangles: np.ndarray, centre: 
     xs = np.linspace(-annulus_radius, annulus_radius, resolution)
     covered = np.zeros((resolution, resolution), dtype=np.bool_)
     _rasterise_cover(p2, np.ascontiguousarray(triangles, dtype=np.int64), xs, xs, covered)
-    covered |= ~_unit_disc(resolution)
+    covered |= _outside_unit_disc(resolution)
     cell = (xs[1] - xs[0]) ** 2
     return float((covered.size - np.count_nonzero(covered)) * cell)
 
 
 @functools.lru_cache(maxsize=4)
-def _unit_disc(resolution: int) -> np.ndarray:
-    """The points of the ``resolution``² grid over [-1, 1]² inside the unit disc (the annulus, scaled):
+def _outside_unit_disc(resolution: int) -> np.ndarray:
+    """The points of the ``resolution``² grid over [-1, 1]² outside the unit disc (the annulus, scaled):
     made once per resolution, since the coupled run asks for the area every step."""
     xs = np.linspace(-1.0, 1.0, resolution)
-    inside = xs[:, None] ** 2 + xs[None, :] ** 2 <= 1.0
-    inside.flags.writeable = False
-    return inside
+    outside = xs[:, None] ** 2 + xs[None, :] ** 2 > 1.0
+    outside.flags.writeable = False
+    return outside
 
 
 def continuity_eoa(lvot_area: float, lvot_velocity: np.ndarray, jet_velocity: np.ndarray,
