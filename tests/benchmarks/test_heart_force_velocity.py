@@ -1,4 +1,5 @@
-"""``benchmarks/heart_force_velocity.py``: its variants parse (a bad one stops with a sentence), its leak sums."""
+"""``benchmarks/heart_force_velocity.py``: its variants parse (a bad one stops with a sentence) and its
+leak sums."""
 
 from __future__ import annotations
 

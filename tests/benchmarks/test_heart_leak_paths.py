@@ -1,0 +1,24 @@
+"""``benchmarks/heart_leak_paths.py``: the fluxes between labelled regions on a small grid."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from benchmarks.heart_leak_paths import label_fluxes
+
+
+def test_flux_between_labels_is_net_and_counts_only_the_faces_between_them():
+    labels = np.zeros((4, 2, 3), dtype=int)
+    labels[2:] = 1          # x >= 2: region 1
+    labels[:, :, 2] = 2     # the top layer: region 2
+    u = np.ones((3, 2, 3))  # +x everywhere: 1 -> 2 m/s faces
+    v = np.zeros((4, 1, 3))
+    w = np.zeros((4, 2, 2))
+    w[:2] = -0.5            # region 2 down into region 0 over x < 2
+    F = label_fluxes((u, v, w), labels, 1e-4, 3)
+    # 0 -> 1 through the 2 x 2 faces at x = 2 below the top layer; 2 -> 2 across x is no exchange
+    assert F[0, 1] == pytest.approx(4 * 1e-4) and F[1, 0] == pytest.approx(-4 * 1e-4)
+    # w < 0 on the faces between layer 1 (region 0) and layer 2 (region 2) over x < 2: 4 faces
+    assert F[2, 0] == pytest.approx(4 * 0.5e-4)
+    assert F[1, 2] == pytest.approx(0.0) and np.allclose(F, -F.T)
