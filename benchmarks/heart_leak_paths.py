@@ -3,14 +3,16 @@
 Runs the left-heart scene as the heart levels build it (2.5 mm, the aortic side's hydraulic offset; the
 mild valve unless ``--case``; from rest, while the Windkessel's 80 mmHg holds the closed aorta) to
 ``--until`` seconds, once per variant of :class:`solver.coupling.heart_scene.HeartSceneParameters`
-(``label:key=value,...`` as in ``heart_force_velocity.py``). At the end it labels every cell (the
+(``label:key=value,...`` as in ``heart_force_velocity.py``; ``geometry.NAME=value`` sets the anatomy's
+field ``NAME``). At the end it labels every cell (the
 aorta's, LV's and LA's lumens, the held shell, the *channel*: outside the lumens within a cell of the
 aorta's wall, and the rest of the bath) and sums the flux through the faces between the labels: what
 leaves the aorta's lumen for each region, what leaves the channel for each, and the channel's outflow
 to the bath binned along the aortic centreline. It also reports the aorta's leak as
 ``heart_force_velocity.aortic_volumes`` balances it (valve in, less outlet and compliance). Usage::
 
-    PYTHONPATH=. .venv/bin/python benchmarks/heart_leak_paths.py --variants "defaults:"
+    PYTHONPATH=. .venv/bin/python benchmarks/heart_leak_paths.py --variants "defaults:" \
+        "arch off the LV:geometry.arch_radius_mm=22,geometry.arch_azimuth_deg=30"
 
 One variant of 20 ms takes about a minute on this machine (``solver/coupling/heart_walls.py`` quotes it).
 """
@@ -54,18 +56,30 @@ def _interior_faces(fluid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return out[0], out[1], out[2]
 
 
+def scene_with(overrides: dict[str, float]):
+    """The heart levels' 2.5 mm scene with ``overrides``; a key ``geometry.NAME`` sets the anatomy's
+    :class:`solver.geometry.left_heart.LeftHeartParameters` field ``NAME``."""
+    from dataclasses import replace
+
+    from solver.coupling.heart_level import HYDRAULIC_OFFSET_CELLS
+    from solver.coupling.heart_scene import HeartSceneParameters
+    from solver.geometry.left_heart import LeftHeartParameters
+
+    geo = {k.split(".", 1)[1]: v for k, v in overrides.items() if k.startswith("geometry.")}
+    rest = {k: v for k, v in overrides.items() if not k.startswith("geometry.")}
+    return HeartSceneParameters(aortic_hydraulic_offset_cells=HYDRAULIC_OFFSET_CELLS,
+                                geometry=replace(LeftHeartParameters(), **geo), **rest)  # type: ignore[arg-type]
+
+
 def leak_paths(label: str, overrides: dict[str, float], until_s: float, severity: str = "mild") -> dict:
     from scipy.spatial import cKDTree
 
     from benchmarks.heart_force_velocity import aortic_volumes
     from solver.case import Case
-    from solver.coupling.heart_level import HYDRAULIC_OFFSET_CELLS
     from solver.coupling.heart_run import run_heart
-    from solver.coupling.heart_scene import HeartSceneParameters
     from solver.coupling.heart_walls import shell_mask
 
-    params = HeartSceneParameters(aortic_hydraulic_offset_cells=HYDRAULIC_OFFSET_CELLS,
-                                  **overrides)  # type: ignore[arg-type]
+    params = scene_with(overrides)
     run = run_heart(Case(severity=severity), beats=until_s, params=params)
     sc, s = run.scene, run.series()
     box, h = sc.box, sc.box.spacing[0]

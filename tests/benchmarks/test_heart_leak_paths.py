@@ -22,3 +22,13 @@ def test_flux_between_labels_is_net_and_counts_only_the_faces_between_them():
     # w < 0 on the faces between layer 1 (region 0) and layer 2 (region 2) over x < 2: 4 faces
     assert F[2, 0] == pytest.approx(4 * 0.5e-4)
     assert F[1, 2] == pytest.approx(0.0) and np.allclose(F, -F.T)
+
+
+def test_variants_reach_the_anatomy():
+    from benchmarks.heart_leak_paths import scene_with
+    from solver.errors import InputError
+
+    p = scene_with({"geometry.arch_radius_mm": 22.0, "tissue_drag": 0.4})
+    assert p.geometry.arch_radius_mm == 22.0 and p.tissue_drag == 0.4 and p.aortic_hydraulic_offset_cells > 0
+    with pytest.raises(InputError):
+        scene_with({"geometry.arch_radius_mm": 30.0})  # the arch would leave the box
