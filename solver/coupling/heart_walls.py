@@ -52,7 +52,7 @@ closed cusps let into the LV; 4 forcing sweeps unless said):
   cells and the 2 cells' clearance, 12.5 mm at 2.5 mm. With the arch wider and turned less
   (``arch_radius_mm`` 22, ``arch_azimuth_deg`` 30: the gap 8.0 mm, as far as the box allows) the
   same run lost 10.0 mL/s instead of 14.6: 8.7 into the channel, 0.4 out of it beside the ventricle
-  (12.1), 3.4 at the root and 2.5 at the open end as before, 2.2 through the shell.
+  (12.1 before), 3.4 at the root and 2.5 at the open end as before, 2.2 through the shell.
 
 So the diffuse direct-forcing wall leaks under the aortic pressure at these grids whatever is held
 behind it, and what would seal it (holding the fluid at the wall itself) is unstable here.
