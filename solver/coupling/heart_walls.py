@@ -30,27 +30,27 @@ closed cusps let into the LV; 4 forcing sweeps unless said):
   of 32 at 3.4 ms. A second projection after each step with the shell held again: no change.
 
 - No direct forcing on the aorta, the fluid held in every cell outside its lumen within 3 cells of its
-  surface (a staircase wall, a trial scene not kept; mild case from rest, the first 20 ms): 37 mL/s lost to the bath at 75 mmHg
-  against 14 mL/s at 78 with the direct forcing, and 44 mL/s back through the closed cusps against 14.
-  With the shell's usual gaps (clear of the myocardium and of the other walls' forcing) the aortic
-  pressure fell to 45 mmHg within 10 ms, about 900 mL/s leaking through the gaps at the root. The
-  projection does not know the held faces: its increment (made by the compliance's sink, the plugs
-  and the moving myocardium every step) drives blood through them, and holding them again before the
-  next step does not take that volume back. Sealing them needs them in the projection's operator (a
-  masked Poisson solve, not one FFT).
+  surface (a staircase wall, a trial scene not kept; mild case from rest, the first 20 ms): 37 mL/s lost
+  to the bath at 75 mmHg against 14 mL/s at 78 with the direct forcing, and 44 mL/s back through the
+  closed cusps against 14. With the shell's usual gaps (clear of the myocardium and of the other walls'
+  forcing) the aortic pressure fell to 45 mmHg within 10 ms, about 900 mL/s leaking through the gaps at
+  the root. The projection does not know the held faces: its increment (made by the compliance's sink,
+  the plugs and the moving myocardium every step) drives blood through them, and holding them again
+  before the next step does not take that volume back. Sealing them needs them in the projection's
+  operator (a masked Poisson solve, not one FFT).
 - Where the scene's leak goes (``benchmarks/heart_leak_paths.py``: mild case from rest, at 20 ms, 78
   mmHg; fluxes through the faces between the lumen masks, the held shell, the channel (outside the
-  lumens within a cell of the aorta's wall) and the rest of the bath): the aorta's lumen lost 12.9 mL/s into the channel, and
-  the channel 15.5 mL/s into the bath where the shell leaves it open: 3.4 along the first 50 mm
-  from the annulus, 12.1 along the last 75 mm of the descending aorta, which passes beside the
-  ventricle (the shell is kept off the myocardium) and ends open; 2.8 mL/s entered it from the bath
-  through the shell. Shutting the shell's faces in the projection itself (a trial, not kept:
+  lumens within a cell of the aorta's wall) and the rest of the bath): the aorta's lumen lost 12.9 mL/s
+  into the channel, and the channel 15.5 mL/s into the bath where the shell leaves it open: 3.4 along
+  the first 50 mm from the annulus, 12.1 along the last 75 mm of the descending aorta, which passes
+  beside the ventricle (the shell is kept off the myocardium) and ends open; 2.8 mL/s entered it from
+  the bath through the shell. Shutting the shell's faces in the projection itself (a trial, not kept:
   conjugate gradients on their impulses, about 30 Poisson solves per substep) left the leak at 13.9
-  mL/s, and closing the channel at the tube's open end (the end's free margin 0) at 14.1: the openings beside the ventricle
-  are what a seal has to close. There the descending aorta's wall is 2.4-2.7 mm from the myocardium's
-  nodes (125-175 mm along the centreline from the annulus, default anatomy); the shell needs its 3
-  cells and the 2 cells' clearance, 12.5 mm at 2.5 mm. With the arch wider and turned less
-  (``arch_radius_mm`` 22, ``arch_azimuth_deg`` 30: the gap 8.0 mm, as far as the box allows) the
+  mL/s, and closing the channel at the tube's open end (the end's free margin 0) at 14.1: the openings
+  beside the ventricle are what a seal has to close. There the descending aorta's wall is 2.4-2.7 mm
+  from the myocardium's nodes (125-175 mm along the centreline from the annulus, default anatomy); the
+  shell needs its 3 cells and the 2 cells' clearance, 12.5 mm at 2.5 mm. With the arch wider and turned
+  less (``arch_radius_mm`` 22, ``arch_azimuth_deg`` 30: the gap 8.0 mm, as far as the box allows) the
   same run lost 10.0 mL/s instead of 14.6: 8.7 into the channel, 0.4 out of it beside the ventricle
   (12.1 before), 3.4 at the root and 2.5 at the open end as before, 2.2 through the shell.
 
