@@ -53,8 +53,7 @@ def aortic_volumes(s: dict[str, np.ndarray]) -> dict[str, float]:
     t = np.asarray(s["t_s"], dtype=float)
 
     def vol(key: str) -> float:
-        q = np.asarray(s[key], dtype=float)
-        return 1e6 * float(np.sum(0.5 * (q[1:] + q[:-1]) * np.diff(t)))
+        return 1e6 * float(np.trapezoid(np.asarray(s[key], dtype=float), t))
 
     out = {"aortic_valve_net_mL": vol("q_av_m3_per_s"), "outlet_mL": vol("q_out_m3_per_s"),
            "aortic_wall_mL": vol("q_wall_m3_per_s")}

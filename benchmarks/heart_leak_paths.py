@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.heart_force_velocity import parse_variant
+from solver.circulation.parameters import MMHG_PA
 
 LABELS = ("aorta", "LV", "LA", "shell", "channel", "bath")
 OUT = Path(__file__).parent / "data" / "heart_leak_paths.json"
@@ -39,12 +40,17 @@ def label_fluxes(faces: tuple[np.ndarray, np.ndarray, np.ndarray], labels: np.nd
     positive from the lower cell to the upper; ``labels`` the cells' labels ``0 .. n_labels - 1``."""
     flux = np.zeros((n_labels, n_labels))
     for axis, q in enumerate(faces):
-        lo = [slice(None)] * 3
-        hi = [slice(None)] * 3
-        lo[axis], hi[axis] = slice(0, -1), slice(1, None)
-        a, b = labels[tuple(lo)].ravel(), labels[tuple(hi)].ravel()
-        np.add.at(flux, (a, b), q.ravel() * area)
+        a, b = _across(labels, axis)
+        np.add.at(flux, (a.ravel(), b.ravel()), q.ravel() * area)
     return flux - flux.T
+
+
+def _across(cells: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
+    """A cell array's values on the lower and the upper side of each interior face along ``axis``."""
+    lo = [slice(None)] * 3
+    hi = [slice(None)] * 3
+    lo[axis], hi[axis] = slice(0, -1), slice(1, None)
+    return cells[tuple(lo)], cells[tuple(hi)]
 
 
 def _interior_faces(fluid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -100,12 +106,10 @@ def leak_paths(label: str, overrides: dict[str, float], until_s: float, severity
     centres = box.cell_centre_points()
     arc, q = [], []
     for axis, f in enumerate(faces):
-        lo = [slice(None)] * 3
-        hi = [slice(None)] * 3
-        lo[axis], hi[axis] = slice(0, -1), slice(1, None)
-        a, b = lab[tuple(lo)], lab[tuple(hi)]
+        a, b = _across(lab, axis)
+        below, above = _across(centres, axis)
         for sign, sel in ((1.0, (a == ch) & (b == bath)), (-1.0, (a == bath) & (b == ch))):
-            pts = 0.5 * (centres[tuple(lo)][sel] + centres[tuple(hi)][sel])
+            pts = 0.5 * (below[sel] + above[sel])
             arc.append(cl.arc_length[tree.query(pts)[1]] - cl.arc_length[0])
             q.append(sign * f[sel] * h * h)
     arc_mm, q_ml = 1e3 * np.concatenate(arc), 1e6 * np.concatenate(q)
@@ -113,10 +117,10 @@ def leak_paths(label: str, overrides: dict[str, float], until_s: float, severity
     bins = [{"from_mm": float(a0), "to_mm": float(a1),
              "mL_per_s": float(q_ml[(arc_mm >= a0) & (arc_mm < a1)].sum())}
             for a0, a1 in zip(edges, edges[1:], strict=False)]
-    k = -1
-    leak_now = 1e6 * (s["q_av_m3_per_s"][k] - s["q_out_m3_per_s"][k] - s["q_wall_m3_per_s"][k])
+    leak_now = 1e6 * (s["q_av_m3_per_s"][-1] - s["q_out_m3_per_s"][-1] - s["q_wall_m3_per_s"][-1])
     return {"label": label, "case": severity, "overrides": overrides, "until_s": until_s,
-            "aortic_pressure_mmHg": float(s["p_ao_Pa"][k] / 133.322), "aortic_leak_mL_per_s": float(leak_now),
+            "aortic_pressure_mmHg": float(s["p_ao_Pa"][-1] / MMHG_PA),
+            "aortic_leak_mL_per_s": float(leak_now),
             **aortic_volumes(s),
             "from_aorta_mL_per_s": {LABELS[j]: float(F[0, j]) for j in range(1, len(LABELS))},
             "from_channel_mL_per_s": {LABELS[j]: float(F[ch, j]) for j in range(len(LABELS)) if j != ch},
