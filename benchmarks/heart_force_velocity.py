@@ -19,9 +19,14 @@ import argparse
 import json
 import math
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from solver.coupling.heart_scene import HeartSceneParameters
 
 OUT = Path(__file__).parent / "data" / "heart_force_velocity.json"
 VARIANTS = ("isometric:tension_vmax_per_s=0,lv_k_ta_kPa=60", "v_max 5:tension_vmax_per_s=5,lv_k_ta_kPa=100",
@@ -46,6 +51,18 @@ def parse_variant(text: str) -> tuple[str, dict[str, float]]:
     return label, kw
 
 
+def scene_with(overrides: dict[str, float], spacing_mm: float) -> HeartSceneParameters:
+    """The heart levels' scene at ``spacing_mm`` (:func:`solver.coupling.heart_level.scene_parameters`)
+    with ``overrides``; a key ``geometry.NAME`` sets the anatomy's
+    :class:`solver.geometry.left_heart.LeftHeartParameters` field ``NAME``."""
+    from solver.coupling.heart_level import scene_parameters
+
+    base = scene_parameters(spacing_mm)
+    geo = {k.split(".", 1)[1]: v for k, v in overrides.items() if k.startswith("geometry.")}
+    rest = {k: v for k, v in overrides.items() if not k.startswith("geometry.")}
+    return replace(base, geometry=replace(base.geometry, **geo), **rest)  # type: ignore[arg-type]
+
+
 def aortic_volumes(s: dict[str, np.ndarray]) -> dict[str, float]:
     """Over a run's record (mL): the net volume through the aortic valve, out by the outlet and into the
     aorta's compliance, and what the aorta lost to the bath through its wall (the first less the other
@@ -64,13 +81,10 @@ def aortic_volumes(s: dict[str, np.ndarray]) -> dict[str, float]:
 def first_systole(label: str, overrides: dict[str, float], until_s: float, spacing_mm: float,
                   severity: str = "normal") -> dict:
     from solver.case import Case
-    from solver.coupling.heart_level import HYDRAULIC_OFFSET_CELLS
     from solver.coupling.heart_run import run_heart
-    from solver.coupling.heart_scene import HeartSceneParameters
     from solver.metrics.beat3d import window_metrics
 
-    params = HeartSceneParameters(spacing_mm=spacing_mm, aortic_hydraulic_offset_cells=HYDRAULIC_OFFSET_CELLS,
-                                  **overrides)  # type: ignore[arg-type]
+    params = scene_with(overrides, spacing_mm)
     run = run_heart(Case(severity=severity), beats=until_s, params=params)  # 60 bpm: one beat is 1 s
     s = run.series()
     r_a = 0.5e-3 * run.scene.heart.params.aortic_diameter_mm  # the LVOT area as the heart level takes it

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.heart_force_velocity import parse_variant
+from benchmarks.heart_force_velocity import parse_variant, scene_with
 from solver.circulation.parameters import MMHG_PA
 
 LABELS = ("aorta", "LV", "LA", "shell", "channel", "bath")
@@ -62,21 +62,6 @@ def _interior_faces(fluid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return out[0], out[1], out[2]
 
 
-def scene_with(overrides: dict[str, float]):
-    """The heart levels' 2.5 mm scene with ``overrides``; a key ``geometry.NAME`` sets the anatomy's
-    :class:`solver.geometry.left_heart.LeftHeartParameters` field ``NAME``."""
-    from dataclasses import replace
-
-    from solver.coupling.heart_level import HYDRAULIC_OFFSET_CELLS
-    from solver.coupling.heart_scene import HeartSceneParameters
-    from solver.geometry.left_heart import LeftHeartParameters
-
-    geo = {k.split(".", 1)[1]: v for k, v in overrides.items() if k.startswith("geometry.")}
-    rest = {k: v for k, v in overrides.items() if not k.startswith("geometry.")}
-    return HeartSceneParameters(aortic_hydraulic_offset_cells=HYDRAULIC_OFFSET_CELLS,
-                                geometry=replace(LeftHeartParameters(), **geo), **rest)  # type: ignore[arg-type]
-
-
 def leak_paths(label: str, overrides: dict[str, float], until_s: float, severity: str = "mild") -> dict:
     from scipy.spatial import cKDTree
 
@@ -85,7 +70,7 @@ def leak_paths(label: str, overrides: dict[str, float], until_s: float, severity
     from solver.coupling.heart_run import run_heart
     from solver.coupling.heart_walls import shell_mask
 
-    params = scene_with(overrides)
+    params = scene_with(overrides, 2.5)
     run = run_heart(Case(severity=severity), beats=until_s, params=params)
     sc, s = run.scene, run.series()
     box, h = sc.box, sc.box.spacing[0]

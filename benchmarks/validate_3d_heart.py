@@ -174,9 +174,8 @@ def with_derived(metrics: dict[str, Any]) -> dict[str, Any]:
     bath through its wall plus what its compliance kept over the beat (NaN where a number is missing)."""
     need = ("stroke_volume_forward_mL", "aortic_regurgitant_volume_mL", "cardiac_output_outlet_L_per_min",
             "heart_rate_bpm")
-    v = [metrics.get(k, math.nan) for k in need]
-    out = (v[0] - v[1] - 1000.0 * v[2] / v[3]) if all(isinstance(x, (int, float)) for x in v) else math.nan
-    return {**metrics, "aortic_inflow_not_out_mL": out}
+    fwd, back, co, hr = (float(metrics.get(k, math.nan)) for k in need)
+    return {**metrics, "aortic_inflow_not_out_mL": fwd - back - 1000.0 * co / hr}
 
 
 def _fmt(fmt: str, v: Any) -> str:

@@ -122,12 +122,6 @@ ADDED_DAMPING_VELOCITY = 0.2
 #: (docs/validation-valve.md); 6 is the lowest tried below 5 % at both grids
 OPENING_PRESSURE_MMHG = 6.0
 
-
-def cusp_constants() -> dict[str, float]:
-    """The reduced-order cusps' coupling constants every scene with FSI cusps uses (for the levels'
-    model fingerprints, :attr:`solver.fidelity.FidelityLevel.model_defaults`)."""
-    return {"added_mass_factor": ADDED_MASS_FACTOR, "added_damping_velocity": ADDED_DAMPING_VELOCITY,
-            "damping_ratio": DAMPING_RATIO}
 #: Where the FSI cusps take their loads from: the direct-forcing reaction on their markers, or the
 #: LoadEvaluator's probes 1.5 and 3 cells off each face.
 FSI_LOAD_SOURCES = ("ib", "probes")
@@ -136,6 +130,13 @@ FSI_LABEL = ("reduced-order FSI (one opening coordinate per cusp driven by the 3
 
 ProgressFn = Callable[[float, str], None]
 CancelFn = Callable[[], bool]
+
+
+def cusp_constants() -> dict[str, float]:
+    """The reduced-order cusps' coupling constants every scene with FSI cusps uses (for the levels'
+    model fingerprints, :attr:`solver.fidelity.FidelityLevel.model_defaults`)."""
+    return {"added_mass_factor": ADDED_MASS_FACTOR, "added_damping_velocity": ADDED_DAMPING_VELOCITY,
+            "damping_ratio": DAMPING_RATIO}
 
 
 def _zeta_series(t: np.ndarray, zeta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -25,10 +25,12 @@ def test_flux_between_labels_is_net_and_counts_only_the_faces_between_them():
 
 
 def test_variants_reach_the_anatomy():
-    from benchmarks.heart_leak_paths import scene_with
+    from benchmarks.heart_force_velocity import scene_with
+    from solver.coupling.heart_level import scene_parameters
     from solver.errors import InputError
 
-    p = scene_with({"geometry.arch_radius_mm": 22.0, "tissue_drag": 0.4})
-    assert p.geometry.arch_radius_mm == 22.0 and p.tissue_drag == 0.4 and p.aortic_hydraulic_offset_cells > 0
+    p = scene_with({"geometry.arch_radius_mm": 22.0, "tissue_drag": 0.4}, 2.5)
+    assert p.geometry.arch_radius_mm == 22.0 and p.tissue_drag == 0.4
+    assert p.aortic_hydraulic_offset_cells == scene_parameters(2.5).aortic_hydraulic_offset_cells > 0
     with pytest.raises(InputError):
-        scene_with({"geometry.arch_radius_mm": 30.0})  # the arch would leave the box
+        scene_with({"geometry.arch_radius_mm": 30.0}, 2.5)  # the arch would leave the box
