@@ -4,7 +4,8 @@ Runs the left-heart scene as the heart levels build it (2.5 mm, the aortic side'
 the normal valve unless ``--case``, from rest) to ``--until`` seconds once per variant of
 :class:`solver.coupling.heart_scene.HeartSceneParameters` and measures its first systole
 (:func:`solver.metrics.beat3d.window_metrics`): the ejection's length, the volume it ejects, its peak
-flow, the peak jet, the peak LV and aortic pressures, the mean TPD, and the volume the aorta lost to the
+flow, the peak jet, the peak LV and aortic pressures, the mean TPD, the volume back through the aortic
+valve over the run (its closure and what it lets through closed), and the volume the aorta lost to the
 bath through its wall from rest to the end (``aortic_leak_mL``). A variant is ``label:key=value,...``
 (``label:`` alone is the scene's defaults); ``--case`` picks the valve. Usage::
 
@@ -33,7 +34,8 @@ VARIANTS = ("isometric:tension_vmax_per_s=0,lv_k_ta_kPa=60", "v_max 5:tension_vm
             "defaults:")
 #: what is reported of each first systole (window_metrics' names)
 KEYS = ("ejection_time_s", "stroke_volume_systolic_mL", "jet_velocity_peak_m_per_s", "tpd_mean_mmHg",
-        "lv_pressure_peak_mmHg", "aortic_pressure_systolic_mmHg", "ava_continuity_cm2", "ava_geometric_cm2")
+        "lv_pressure_peak_mmHg", "aortic_pressure_systolic_mmHg", "ava_continuity_cm2", "ava_geometric_cm2",
+        "aortic_regurgitant_volume_mL")
 
 
 def parse_variant(text: str) -> tuple[str, dict[str, float]]:
@@ -114,7 +116,7 @@ def main() -> None:
                              [a.until] * n, [a.spacing_mm] * n, [a.case] * n))
     print(f"{'variant':12s} {'k_Ta':>5s} {'v_max':>5s} {'eject ms':>8s} {'SV mL':>6s} {'Q peak':>6s} "
           f"{'jet':>5s} {'TPD':>5s} {'LV':>5s} {'Ao':>5s} {'AVA':>5s} {'GOA':>5s} {'open':>5s} "
-          f"{'leak mL':>7s}")
+          f"{'leak mL':>7s} {'back mL':>7s}")
     for r in runs:
         print(f"{r['label']:12s} {r['lv_k_ta_kPa']:5.0f} {r['tension_vmax_per_s']:5.1f} "
               f"{1e3 * r['ejection_time_s']:8.0f} {r['stroke_volume_systolic_mL']:6.1f} "
@@ -122,7 +124,7 @@ def main() -> None:
               f"{r['tpd_mean_mmHg']:5.1f} "
               f"{r['lv_pressure_peak_mmHg']:5.0f} {r['aortic_pressure_systolic_mmHg']:5.0f} "
               f"{r['ava_continuity_cm2']:5.2f} {r['ava_geometric_cm2']:5.2f} {r['aortic_opening_mean']:5.2f} "
-              f"{r['aortic_leak_mL']:7.1f}")
+              f"{r['aortic_leak_mL']:7.1f} {r['aortic_regurgitant_volume_mL']:7.1f}")
     a.out.write_text(json.dumps(runs, indent=1, allow_nan=True) + "\n")
 
 

@@ -7,15 +7,21 @@ without and with the hydraulic offset,
 the axial velocity on planes across the aortic centreline. Per plane: the flux ``Q``, the core velocity
 ``w_c`` (the largest azimuthal mean), the radius of the plug that carries ``Q`` at ``w_c``
 (``r_e = sqrt(Q / (pi w_c))``), the deficit ``R - r_e`` in cells (``R`` the built lumen's radius: the
-displacement thickness of the wall's layer plus the real boundary layer's, 0.1 cells here), and
-``Q / w_max`` (the area the jet velocity's peak implies, what the continuity AVA sees) and the area
+displacement thickness of the wall's layer plus the real boundary layer's, 0.1 cells here),
+``Q / w_max`` (the area the jet velocity's peak implies, what the continuity AVA sees), and the area
 where ``w`` is at least half its peak (the jet's section, wherever it is). With the run: the aortic
 cusps' openings and geometric orifice area at ``--until``. ``--planes`` puts the planes through the
 valve and past it, where the jet's vena contracta is. Usage::
 
     PYTHONPATH=. .venv/bin/python benchmarks/heart_lumen_profile.py --until 0.29
-    PYTHONPATH=. .venv/bin/python benchmarks/heart_lumen_profile.py --variants defaults: --spacing-mm 2.0 \
-        --planes -6 0 6 12 16 20 25 30 40 --out benchmarks/data/heart_jet_profile_2.0mm.json
+
+and through the valve (``benchmarks/data/heart_jet_profile_*.json``, both at once on the two cores)::
+
+    P="-6 0 6 12 16 20 25 30 40"; D=benchmarks/data
+    PYTHONPATH=. .venv/bin/python benchmarks/heart_lumen_profile.py --until 0.29 --planes $P \
+        --variants defaults: open:aortic_open_clearance_cells=0 --out $D/heart_jet_profile_2.5mm.json
+    PYTHONPATH=. .venv/bin/python benchmarks/heart_lumen_profile.py --until 0.29 --planes $P \
+        --spacing-mm 2.0 --variants defaults: --out $D/heart_jet_profile_2.0mm.json
 
 Two offsets at 2.5 mm take about 8 minutes on this machine's two cores (one run per core).
 """
