@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.heart_force_velocity import parse_variant, scene_with
+from benchmarks.heart_force_velocity import aortic_volumes, parse_variant, scene_with
 from solver.circulation.parameters import MMHG_PA
 
 LABELS = ("aorta", "LV", "LA", "shell", "channel", "bath")
@@ -65,7 +65,6 @@ def _interior_faces(fluid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def leak_paths(label: str, overrides: dict[str, float], until_s: float, severity: str = "mild") -> dict:
     from scipy.spatial import cKDTree
 
-    from benchmarks.heart_force_velocity import aortic_volumes
     from solver.case import Case
     from solver.coupling.heart_run import run_heart
     from solver.coupling.heart_walls import shell_mask
