@@ -67,6 +67,25 @@ def scene_parameters(spacing_mm: float) -> HeartSceneParameters:
     return HeartSceneParameters(spacing_mm=spacing_mm, aortic_hydraulic_offset_cells=HYDRAULIC_OFFSET_CELLS)
 
 
+#: Anatomy parameters added after results were computed, each at the value that builds the earlier
+#: anatomy exactly (the same code path, bit for bit): left out of :func:`model_defaults` at that
+#: value, so that adding one does not re-address the results it leaves as they were.
+NEUTRAL_GEOMETRY: dict[str, float] = {"lvot_flare_mm": 0.0}
+
+
+def scene_defaults(params: HeartSceneParameters) -> dict[str, Any]:
+    """``params`` as the plain data hashed into the fingerprint, less the neutral anatomy parameters
+    (:data:`NEUTRAL_GEOMETRY`)."""
+    from dataclasses import asdict
+
+    doc = asdict(params)
+    geo = doc["geometry"]
+    for name, neutral in NEUTRAL_GEOMETRY.items():
+        if geo.get(name) == neutral:
+            del geo[name]
+    return doc
+
+
 def model_defaults(fidelity: str) -> dict[str, Any]:
     """What shapes a heart level's result besides the Case
     (:attr:`solver.fidelity.FidelityLevel.model_defaults`): the scene's parameters (anatomy included),
@@ -83,8 +102,9 @@ def model_defaults(fidelity: str) -> dict[str, Any]:
     ep = HeartEPParameters()
     ionic = {m: get_ionic_model(m).params for m in (ep.lv_ionic_model, ep.la_ionic_model)}
     valves = {"mitral_opening_pressure_mmHg": hv.MITRAL_OPENING_PRESSURE_MMHG, **cusp_constants()}
-    return {"scene": asdict(scene_parameters(RESOLUTIONS_MM[fidelity])), "ep": asdict(ep), "ionic": ionic,
-            "valves": valves, "ends": asdict(ModelParams()), "beats": BEATS}
+    scene = scene_defaults(scene_parameters(RESOLUTIONS_MM[fidelity]))
+    return {"scene": scene, "ep": asdict(ep), "ionic": ionic, "valves": valves, "ends": asdict(ModelParams()),
+            "beats": BEATS}
 
 
 def run_heart_level(case: Case, fidelity: str, spacing_mm: float, progress: ProgressFn | None = None,

@@ -368,6 +368,7 @@ def _sensors(heart: LeftHeart, box: Box, lumens: dict[str, np.ndarray], shell: W
     if float((1e-3 * hp.la_centre_mm - mitral_c) @ mitral_n) > 0.0:
         mitral_n = -mitral_n
     r_m, r_a = 0.5e-3 * hp.mitral_diameter_mm, 0.5e-3 * hp.aortic_diameter_mm
+    shift, r_in = hp.root_parameters().lvot_inlet_m()
     lv_probe = 1e-3 * np.array([hp.lv_axis_x_mm, hp.lv_axis_y_mm,
                                 hp.lv_apex_z_mm + 0.55 * (hp.base_z_mm - hp.lv_apex_z_mm)])
     s_probe = cl.arc_length[0] + 1e-3 * (hp.sinus_height_mm + 0.5 * hp.ascending_length_mm)
@@ -379,7 +380,7 @@ def _sensors(heart: LeftHeart, box: Box, lumens: dict[str, np.ndarray], shell: W
     sensors: dict[str, Any] = {
         "probes": probes,
         "mitral": DiscFlux(box, mitral_c, mitral_n, r_m),
-        "aortic": DiscFlux(box, aortic_c, aortic_n, r_a),
+        "aortic": DiscFlux(box, aortic_c + np.array([shift, 0.0, 0.0]), aortic_n, r_in),  # the base's hole
         "lvot": lvot,
         "masks": {**lumens, "shell": shell.cells},
         "dt_solid_s": dt_solid,

@@ -5,7 +5,7 @@ lowest point of the leaflet attachment). Lengths in the parameters are mm; meshe
 
 Wall radius (``phi`` the azimuth, cusp centres at 30, 150, 270 deg, commissures at 90, 210, 330)::
 
-    z < 0          r = R                                              (LVOT)
+    z < 0          r = the circle of radius R + f g, centre -f g on x, g = 1 - cos(pi/2 (-z/L))   (LVOT)
     0 <= z <= Hs   r = R + (R_stj - R) z/Hs + b sin(pi z/Hs) (1 + cos 3(phi - 30 deg)) / 2
     z > Hs         r = R_stj                                          (ascending aorta)
 """
@@ -36,6 +36,12 @@ class AorticRootParameters:
     commissure_height_mm: float = 14.0
     lvot_length_mm: float = 10.0
     ascending_length_mm: float = 40.0
+    #: how much wider (radius, mm) the LVOT is at its inlet (z = -lvot_length) than at the annulus: a
+    #: funnel, tangent to the annulus' tube, that takes the flow in without the sharp edge of a hole in
+    #: a plate (whose jet contracts to about 0.6 of the hole past it). Eccentric: its rings stay
+    #: tangent to the annulus' cylinder at azimuth 0 (+x, where the LV wall runs on into the LVOT) and
+    #: flare by twice this at 180 deg (-x, the aorto-mitral side)
+    lvot_flare_mm: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("annulus_diameter_mm", "stj_diameter_mm", "sinus_height_mm", "commissure_height_mm",
@@ -43,8 +49,10 @@ class AorticRootParameters:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise InputError(f"{name} must be a positive number.", field=name)
-        if not (math.isfinite(self.sinus_bulge_mm) and self.sinus_bulge_mm >= 0.0):
-            raise InputError("sinus_bulge_mm must be >= 0.", field="sinus_bulge_mm")
+        for name in ("sinus_bulge_mm", "lvot_flare_mm"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise InputError(f"{name} must be >= 0.", field=name)
         if self.commissure_height_mm >= self.sinus_height_mm:
             raise InputError("The commissures must lie below the sinotubular junction.",
                              field="commissure_height_mm")
@@ -66,7 +74,18 @@ class AorticRootParameters:
         z = np.asarray(z_m, dtype=float)
         zeta = np.clip(z / Hs, 0.0, 1.0)
         lobe = 0.5 * (1.0 + np.cos(3.0 * (np.asarray(phi) - CUSP_CENTRES_RAD[0])))
-        return R + (Rs - R) * zeta + b * np.sin(np.pi * zeta) * lobe
+        r = R + (Rs - R) * zeta + b * np.sin(np.pi * zeta) * lobe
+        if self.lvot_flare_mm > 0.0:  # the LVOT's ring through z: a circle of radius R + c centred at -c x
+            depth = np.clip(-z / (1e-3 * self.lvot_length_mm), 0.0, 1.0)
+            c = 1e-3 * self.lvot_flare_mm * (1.0 - np.cos(0.5 * np.pi * depth))
+            sin_phi, cos_phi = np.sin(phi), np.cos(phi)
+            r = r + (-c * cos_phi + np.sqrt((R + c) ** 2 - (c * sin_phi) ** 2) - R)
+        return r
+
+    def lvot_inlet_m(self) -> tuple[float, float]:
+        """The LVOT's inlet circle (z = -lvot_length): its centre's shift along x (m, <= 0) and radius."""
+        f = 1e-3 * self.lvot_flare_mm
+        return -f, self.annulus_radius_m + f
 
     def z_range_m(self) -> tuple[float, float]:
         return -1e-3 * self.lvot_length_mm, 1e-3 * (self.sinus_height_mm + self.ascending_length_mm)
@@ -84,6 +103,12 @@ def aortic_root_mesh(params: AorticRootParameters, spacing_mm: float = 1.0) -> T
     hs = 1e-3 * params.sinus_height_mm
     pieces = [(z0, 0.0), (0.0, hs), (hs, z1)]
     zs = [np.linspace(a, b, max(2, int(round((b - a) / (z1 - z0) * (n_z - 1))) + 1)) for a, b in pieces]
+    if params.lvot_flare_mm > 0.0:  # the flared LVOT's rings evenly spaced along its profile, not in z
+        zf = np.linspace(z0, 0.0, 257)
+        rf = params.wall_radius_m(np.pi, zf)  # the most flared azimuth
+        arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(zf), np.diff(rf)))])
+        n = max(2, int(math.ceil(arc[-1] / (1e-3 * spacing_mm))) + 1)
+        zs[0] = np.interp(np.linspace(0.0, arc[-1], n), arc, zf)
     z = np.concatenate([zs[0], zs[1][1:], zs[2][1:]])
     phi = np.linspace(0.0, 2 * np.pi, n_phi, endpoint=False)
     P, Z = np.meshgrid(phi, z, indexing="ij")

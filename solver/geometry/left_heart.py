@@ -43,7 +43,9 @@ Parts.
   thickness ``la_wall_thickness_mm`` (2 mm is ~4 cells of the paper's grid and one of a coarse
   Lagrangian mesh: a tet layer would be slivers), with a circumferential fibre field ``la_wall``.
 - Aorta: :func:`aortic_root_mesh` (its LVOT collar sits on the base plane, so the aortic orifice is
-  the annulus, 20 mm) continued by a 180 deg arch and the descending aorta (:mod:`.aorta`).
+  the annulus, 20 mm; with ``lvot_flare_mm`` the collar is a funnel from a hole that much wider in
+  radius, see :class:`AorticRootParameters`) continued by a 180 deg arch and the descending aorta
+  (:mod:`.aorta`).
   ``aortic_leaflets`` are the existing three cusps moved to the annulus.
 
 Normals: every closed-chamber surface (``lv_endocardium``, ``la_endocardium``, ``aorta``) has its face
@@ -111,6 +113,7 @@ class LeftHeartParameters:
     sinus_bulge_mm: float = 4.0
     commissure_height_mm: float = 14.0
     lvot_length_mm: float = 4.0
+    lvot_flare_mm: float = 0.0
     aortic_leaflet_thickness_mm: float = 1.5
     # aorta
     ascending_length_mm: float = 15.0
@@ -217,7 +220,7 @@ class LeftHeartParameters:
                 annulus_diameter_mm=self.aortic_diameter_mm, stj_diameter_mm=self.stj_diameter_mm,
                 sinus_height_mm=self.sinus_height_mm, sinus_bulge_mm=self.sinus_bulge_mm,
                 commissure_height_mm=self.commissure_height_mm, lvot_length_mm=self.lvot_length_mm,
-                ascending_length_mm=self.ascending_length_mm)
+                ascending_length_mm=self.ascending_length_mm, lvot_flare_mm=self.lvot_flare_mm)
         except InputError as e:
             name = "aortic_diameter_mm" if e.field == "annulus_diameter_mm" else e.field
             raise InputError(str(e).replace("annulus_diameter_mm", "aortic_diameter_mm"), field=name) from e
@@ -297,13 +300,16 @@ class LeftHeartParameters:
         if np.hypot(ex, ey).max() > R_b - gap:
             raise InputError(f"The mitral orifice does not fit in the LV base (radius {R_b:.1f} mm) with "
                              f"a {gap} mm rim.", field="mitral_offset_mm")
+        shift, r_in = (1e3 * v for v in root.lvot_inlet_m())  # the hole in the base: the LVOT's inlet
         r_a = 0.5 * root.annulus_diameter_mm
         if self.aortic_offset_mm + r_a > R_b - gap:
             raise InputError(f"The aortic orifice does not fit in the LV base (radius {R_b:.1f} mm) with "
                              f"a {gap} mm rim.", field="aortic_offset_mm")
-        if np.hypot(ex - self.aortic_offset_mm, ey).min() < r_a + gap:
-            raise InputError("The mitral and aortic orifices overlap on the LV base.",
-                             field="aortic_offset_mm")
+        if np.hypot(ex - self.aortic_offset_mm - shift, ey).min() < r_in + gap:
+            flared = self.lvot_flare_mm > 0.0 and np.hypot(ex - self.aortic_offset_mm, ey).min() >= r_a + gap
+            raise InputError("The mitral and aortic orifices overlap on the LV base"
+                             + (" (the LVOT's flared inlet)." if flared else "."),
+                             field="lvot_flare_mm" if flared else "aortic_offset_mm")
         if self.lvot_length_mm <= 0.0:
             raise InputError("lvot_length_mm must be > 0.", field="lvot_length_mm")
 
@@ -641,8 +647,8 @@ def _base_membrane(p: LeftHeartParameters, outer: np.ndarray, mitral: np.ndarray
     M = p.mitral_centre_mm
     r_m = 0.5 * p.mitral_diameter_mm
     cb = math.cos(math.radians(p.mitral_aortic_angle_deg))
-    A = p.aortic_centre_mm[:2]
-    r_a = 0.5 * p.aortic_diameter_mm
+    shift, r_a = (1e3 * v for v in p.root_parameters().lvot_inlet_m())  # the hole: the LVOT's inlet
+    A = p.aortic_centre_mm[:2] + np.array([shift, 0.0])
     rings = np.concatenate([outer[:, :2], mitral[:, :2], aortic[:, :2]])
     # hexagonal lattice inside the base disc, away from the rings and outside the holes
     ny = int(math.ceil(2 * R_b / (h * math.sqrt(3) / 2))) + 2

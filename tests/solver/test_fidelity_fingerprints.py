@@ -54,3 +54,16 @@ def test_model_defaults_must_be_plain_data():
     with pytest.raises(TypeError, match="plain data"):
         fidelity._jsonable(object())
     assert fidelity._jsonable(__import__("numpy").arange(3.0)) == [0.0, 1.0, 2.0]
+
+
+def test_a_neutral_anatomy_parameter_leaves_the_address_and_any_other_value_changes_it():
+    from dataclasses import replace
+
+    from solver.coupling.heart_level import NEUTRAL_GEOMETRY, scene_defaults, scene_parameters
+
+    p = scene_parameters(2.5)
+    for name, neutral in NEUTRAL_GEOMETRY.items():
+        assert getattr(p.geometry, name) == neutral  # the defaults build the earlier anatomy
+        assert name not in scene_defaults(p)["geometry"]
+        other = replace(p, geometry=replace(p.geometry, **{name: neutral + 1.0}))
+        assert scene_defaults(other)["geometry"][name] == neutral + 1.0

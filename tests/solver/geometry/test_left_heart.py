@@ -324,3 +324,46 @@ def test_bad_spacing_names_the_field():
     with pytest.raises(InputError) as e:
         left_heart(P0, spacing_mm=0.0)
     assert e.value.field == "spacing_mm"
+
+
+def test_a_flared_lvot_is_a_funnel_from_the_base_to_the_annulus():
+    """``lvot_flare_mm``: the base's hole is the circle of radius R + f centred f towards the LV axis,
+    the collar runs from it to the annulus' circle, tangent to the annulus' cylinder on the outer
+    side (+x) all the way, and its rings are no further apart along the profile than the spacing."""
+    f, h_mm = 2.5, 3.0
+    heart = left_heart(replace(P0, lvot_flare_mm=f), spacing_mm=h_mm)
+    p = heart.params
+    R, L = 0.5 * p.aortic_diameter_mm, p.lvot_length_mm
+    A = p.aortic_centre_mm
+    inlet = 1e3 * heart.aorta.nodes[heart.coupling.aortic_ring_aorta]
+    assert np.hypot(inlet[:, 0] - (A[0] - f), inlet[:, 1] - A[1]) == pytest.approx(R + f, abs=1e-9)
+    assert inlet[:, 2] == pytest.approx(A[2], abs=1e-9)
+    # the base's hole is that ring: the LV endocardium's open boundary there
+    assert np.abs(1e3 * heart.lv_endocardium.nodes[heart.coupling.aortic_ring_lv] - inlet).max() < 1e-9
+    n_rings = heart.aorta.n_nodes // len(inlet)
+    grid = 1e3 * heart.aorta.nodes.reshape(len(inlet), n_rings, 3)
+    lvot = grid[:, :int(np.argmax(grid[0, :, 2] > A[2] + L + 1e-9))]  # the root's first rings
+    rel = lvot - np.array([A[0], A[1], 0.0])
+    phi = np.arctan2(rel[..., 1], rel[..., 0])
+    r = np.hypot(rel[..., 0], rel[..., 1])
+    outer = np.abs(phi[:, 0]) < 1e-9
+    assert r[outer] == pytest.approx(R, abs=1e-9)  # the outer side is the annulus' cylinder
+    assert r[:, -1] == pytest.approx(R, abs=1e-9)  # the annulus
+    inner = np.argmin(np.abs(np.abs(phi[:, 0]) - math.pi))
+    assert r[inner, 0] == pytest.approx(R + 2 * f, abs=0.05)  # twice the flare on the aorto-mitral side
+    step = np.linalg.norm(np.diff(lvot[inner], axis=0), axis=1)
+    assert step.max() <= 1.01 * h_mm and (np.diff(r[inner]) <= 1e-9).all()
+    # tangent to the annulus' tube: the flare grows as the square of the depth below the annulus
+    dr = [float(p.root_parameters().wall_radius_m(math.pi, -d)) - 1e-3 * R for d in (1e-5, 2e-5)]
+    assert dr[1] / dr[0] == pytest.approx(4.0, rel=1e-3)
+    ring = heart.coupling.aortic_ring_aorta
+    ao = cap_holes(heart.aorta, [ring, ring + n_rings - 1])
+    assert enclosed_volume(ao.nodes, ao.faces) > 0.0
+
+
+@pytest.mark.parametrize(("flare", "field"), [(-1.0, "lvot_flare_mm"), (float("inf"), "lvot_flare_mm"),
+                                              (4.0, "lvot_flare_mm")])
+def test_a_bad_flare_names_the_field(flare, field):
+    with pytest.raises(InputError) as e:
+        replace(P0, lvot_flare_mm=flare)
+    assert e.value.field == field
