@@ -38,9 +38,10 @@ def _case_table(levels: dict[str, Any]) -> list[str]:
     zero = levels.get("0d", {}).get("cases_finest_3d", {})
     labels = list(dict.fromkeys(lbl for n in three_d for lbl in levels[n]["cases"]))
     lines = ["", "## 3D levels case by case", "",
-             "One systole per run, one thread. 0d: `simulate(case, \"0d\")` (effective AVA); paper: "
-             "`solver/data/paper_table.json` (leaflet WSS: the normal case only); 3D AVA is the geometric "
-             "orifice area.", "",
+             "`3d-valve-*`: one systole per run, one thread, its AVA the geometric orifice area. "
+             "`3d-coarse`, `3d-medium` (the coupled heart): two beats from rest per run (CPU s of the whole "
+             "run), its AVA by continuity. 0d: `simulate(case, \"0d\")` (effective AVA); paper: "
+             "`solver/data/paper_table.json` (leaflet WSS: the normal case only).", "",
              "| case | level | cells | fluid steps | CPU s | "
              + " | ".join(c[1] for c in CASE_COLUMNS) + " |",
              "|---" * (5 + len(CASE_COLUMNS)) + "|"]
@@ -146,7 +147,7 @@ def render(plot_to: Path | None = None, data: dict[str, Any] | None = None) -> s
     for a, title in ((ax, "against the paper's table"), (ax2, "against the finest 3D level")):
         a.set_xscale("log")
         a.set_yscale("log")
-        a.set_xlabel("CPU seconds per simulated beat (3D: one systole)")
+        a.set_xlabel("CPU seconds per simulated beat (3D valve: one systole)")
         a.set_ylabel("relative error (worst case)")
         a.set_title(title, fontsize=10)
         a.grid(alpha=0.3, which="both")
@@ -182,6 +183,16 @@ def render(plot_to: Path | None = None, data: dict[str, Any] | None = None) -> s
               "severe case the 2.5 mm orifice is under a cell wide). The 3D TPD is the pressure drop "
               "between two axis probes (mid-LVOT, STJ + a third of the ascending aorta), mean over the "
               "ejection; the 0d TPD is the Doppler mean gradient.",
+              "- The coupled left heart (`3d-coarse` 2.5 mm, `3d-medium` 2.0 mm, "
+              "`solver/coupling/heart_level.py`): `benchmarks/validate_3d_heart.py --publish` from the "
+              "four cases' summaries that `benchmarks/validate_3d_heart.py` keeps in "
+              "`benchmarks/data/heart3d` (each two beats from rest, the first discarded, one thread with two "
+              "runs at a time on the two cores; refused unless all are current under the level's model "
+              "fingerprint). Its CPU s per beat is per simulated beat; its peak memory that of a child "
+              "process building the scene and running its first 10 ms. Its errors are against the paper's "
+              "table (`pressures`: the peak LV pressure) and, as discretisation errors, between the two "
+              "grids (a Richardson estimate, order 1 assumed, for `3d-medium`). What the numbers mean: "
+              "`docs/validation-3d.md` and `docs/left-heart.md`.",
               "- The planner (`solver/scene.py`) reads `relative_error` (against the paper). The 3D levels' "
               "cusps have one opening coordinate each (flow-driven, hinge calibrated on the normal valve's "
               "regurgitation), the LV and the Windkessel around the scene are lumped, and the stenotic "

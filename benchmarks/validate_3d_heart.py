@@ -11,6 +11,13 @@ now. Usage::
     PYTHONPATH=. .venv/bin/python benchmarks/validate_3d_heart.py --cases normal severe --levels 3d-coarse
     PYTHONPATH=. .venv/bin/python benchmarks/validate_3d_heart.py --render-only     # the page from the JSONs
     PYTHONPATH=. .venv/bin/python benchmarks/validate_3d_heart.py --pictures        # and the pictures
+    PYTHONPATH=. .venv/bin/python benchmarks/validate_3d_heart.py --publish         # into fidelities.json
+
+``--publish`` measures each level from its four current summaries (cost per beat, error against the
+paper's table, discretisation error from the two grids) and its peak memory (a child process that builds
+the scene and runs its first 10 ms), merges them into ``solver/data/fidelities.json`` (what the planner
+and ``GET /v1/fidelities`` serve) and rewrites ``docs/fidelity.md``; it refuses while a case is missing
+or was made under other model defaults.
 
 A whole case costs about 45 minutes at 2.5 mm on this machine's two cores (``docs/left-heart.md``).
 """
@@ -202,8 +209,9 @@ def render(results: Path) -> str:
              "Each column is one case at one level, beside the paper's table and the 0D level run when this "
              "page was made; the line under each table says which record it comes from (two beats from "
              "rest with the second kept, or, for a run that stopped, the record up to where it stopped). "
-             "A dash: no such number. The levels are registered but not offered to jobs until this page "
-             "shows them in their clinical grades (`docs/left-heart.md`).", ""]
+             "A dash: no such number. The levels are offered to jobs with these runs as their measured cost "
+             "and error (`--publish`, `docs/fidelity.md`); issue #8 stays open until every case is in its "
+             "clinical grade at the finer resolution (`docs/left-heart.md`).", ""]
     if not found:
         lines += ["**No coupled run has finished yet.**", ""]
     for case in CASES:
@@ -277,6 +285,128 @@ def grade_table(found: dict[tuple[str, str], dict[str, Any]]) -> list[str]:
     return lines + [""]
 
 
+#: Planner output -> (the heart summary's metric, the paper table's metric, cases compared); the worst
+#: relative error over those cases is the level's ``relative_error``
+PUBLISHED = {
+    "jet_velocity": ("jet_velocity_peak_m_per_s", "jet_velocity_peak_m_per_s", CASES),
+    "tpd": ("tpd_mean_mmHg", "tpd_mean_mmHg", CASES),
+    "ava": ("ava_cm2", "ava_cm2", CASES),
+    "pressures": ("lv_pressure_peak_mmHg", "lv_pressure_peak_mmHg", CASES),
+    "wss_aorta": ("max_wss_aorta_Pa", "aortic_wss_max_Pa", CASES),
+    "wss_leaflets": ("max_wss_leaflets_Pa", "leaflet_wss_max_Pa", ("normal",)),
+}
+#: Order assumed for the Richardson estimate of the finer level's discretisation error (two grids give
+#: no observed order; the diffuse immersed boundary is first order, tests/solver/ib/test_pipe.py)
+ASSUMED_ORDER = 1.0
+#: The fidelity report's per-case columns, from a heart summary's metrics
+CASE_METRICS = {"jet_velocity_peak_m_per_s": "jet_velocity_peak_m_per_s", "tpd_mean_mmHg": "tpd_mean_mmHg",
+                "tpd_peak_mmHg": "tpd_peak_mmHg", "ava_cm2": "ava_cm2",
+                "leaflet_wss_max_Pa": "max_wss_leaflets_Pa", "aortic_wss_max_Pa": "max_wss_aorta_Pa",
+                "lv_pressure_peak_mmHg": "lv_pressure_peak_mmHg"}
+
+
+def _paper(case: str, metric: str) -> float:
+    from solver.paper import case_values, table
+
+    if metric == "leaflet_wss_max_Pa":
+        return float(table()["leaflet_wss_normal_max_Pa"])
+    return case_values(case)[metric]
+
+
+def _rel(a: float, b: float) -> float:
+    return abs(a - b) / max(abs(b), 1e-12)
+
+
+def peak_memory_MB(level: str) -> float:
+    """Peak resident memory (MB) of a child process that builds ``level``'s scene for the normal case and
+    runs its first 10 ms (the arrays a run holds are all made by then)."""
+    import subprocess
+    import sys
+
+    code = ("import resource, sys; from solver.case import Case; "
+            "from solver.coupling.heart_level import RESOLUTIONS_MM, scene_parameters; "
+            "from solver.coupling.heart_run import run_heart; "
+            f"run_heart(Case(severity='normal'), beats=0.01, "
+            f"params=scene_parameters(RESOLUTIONS_MM[{level!r}])); "
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def published_levels(results: Path, memory: dict[str, float]) -> dict[str, dict[str, Any]]:
+    """Each level's ``fidelities.json`` entry from its four current summaries in ``results`` (raises
+    SystemExit naming a missing or stale one) and its measured peak memory."""
+    found: dict[str, dict[str, dict[str, Any]]] = {}
+    for level in LEVELS:
+        current = fidelity.get(level).model_fingerprint()
+        for case in CASES:
+            p = _path(results, level, case, ".json")
+            if not p.exists():
+                raise SystemExit(f"--publish: {p.name} is missing (run the case first).")
+            s = json.loads(p.read_text())
+            if s.get("model_fingerprint") != current:
+                raise SystemExit(f"--publish: {p.name} was not made under {level}'s current model defaults "
+                                 f"(fingerprint {current}); run it again.")
+            found.setdefault(level, {})[case] = s
+    out: dict[str, dict[str, Any]] = {}
+    for level, cases in found.items():
+        per_beat = [c["convergence"]["cpu_s_per_beat"] for c in cases.values()]
+        errs = {o: max(_rel(cases[c]["metrics"][m], _paper(c, pm)) for c in which)
+                for o, (m, pm, which) in PUBLISHED.items()}
+        out[level] = {
+            "cpu_s_per_beat": sum(per_beat) / len(per_beat),
+            "cpu_s_per_beat_max": max(per_beat),
+            "cpu_s_per_beat_note": ("CPU s per simulated beat of two beats from rest (the first discarded), "
+                                    "one thread, two runs at a time on the two cores"),
+            "peak_memory_MB": memory[level],
+            "cases": {c: {"cells": s["convergence"]["cells"], "steps": s["convergence"]["fluid_steps"],
+                          "cpu_s": s["convergence"]["cpu_s"],
+                          "metrics": {k: s["metrics"][m] for k, m in CASE_METRICS.items()}}
+                      for c, s in cases.items()},
+            "relative_error": errs,
+            "relative_error_reference": ("paper table (3D FSEI), worst of the four cases (wss_leaflets: "
+                                         "the normal case's leaflet maximum only; pressures: the peak LV "
+                                         "pressure)"),
+        }
+    coarse, fine = LEVELS
+    from solver.coupling.heart_level import RESOLUTIONS_MM
+
+    pair = {o: max(_rel(found[coarse][c]["metrics"][m], found[fine][c]["metrics"][m]) for c in which)
+            for o, (m, _, which) in PUBLISHED.items()}
+    out[coarse]["discretisation_error"] = pair
+    out[coarse]["discretisation_error_reference"] = f"{fine}, worst over the four cases"
+    fac = 1.0 / ((RESOLUTIONS_MM[coarse] / RESOLUTIONS_MM[fine]) ** ASSUMED_ORDER - 1.0)
+    out[fine]["discretisation_error"] = {o: fac * e for o, e in pair.items()}
+    out[fine]["discretisation_error_reference"] = (
+        f"Richardson estimate from {RESOLUTIONS_MM[coarse]:g} and {RESOLUTIONS_MM[fine]:g} mm, order "
+        f"{ASSUMED_ORDER:g} assumed (diffuse immersed boundary), worst over the four cases")
+    return out
+
+
+def publish(results: Path) -> None:
+    import os
+    import platform
+
+    from benchmarks.fidelity_report import write as write_fidelity_report
+    from solver.fidelity import update_measured
+
+    published_levels(results, {lv: 1.0 for lv in LEVELS})  # refuses before the children run
+    t0 = time.perf_counter()
+    load = os.getloadavg()[0]
+    levels = published_levels(results, {lv: peak_memory_MB(lv) for lv in LEVELS})
+    json.dumps(levels, allow_nan=False)  # a non-finite measurement raises here: nothing written
+    from solver.output.provenance import git_commit
+
+    machine = {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
+               "load_average_1min_at_start": round(load, 2),
+               "load_average_1min_at_end": round(os.getloadavg()[0], 2),
+               "cpus": os.cpu_count(), "git_commit": git_commit(),
+               "wall_s": round(time.perf_counter() - t0, 1)}
+    now = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
+    update_measured(levels, "python benchmarks/validate_3d_heart.py --publish", now, machine)
+    write_fidelity_report()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", nargs="*", default=list(CASES), choices=CASES)
@@ -286,9 +416,15 @@ def main() -> None:
     ap.add_argument("--from-checkpoint", type=Path, help="keep a summary from this checkpoint's records "
                     "(one --cases and one --levels entry) and render")
     ap.add_argument("--discard-beats", type=int, default=1, help="with --from-checkpoint")
+    ap.add_argument("--publish", action="store_true", help="measure both levels from their current summaries "
+                    "into solver/data/fidelities.json and docs/fidelity.md")
     ap.add_argument("--pictures", action="store_true", help="render the pictures of the 3d-coarse result "
                     "files found into docs/img and write the page")
     args = ap.parse_args()
+    if args.publish:
+        publish(args.results)
+        print("wrote solver/data/fidelities.json and docs/fidelity.md")
+        return
     if args.from_checkpoint is not None:
         if len(args.cases) != 1 or len(args.levels) != 1:
             ap.error("--from-checkpoint needs exactly one case and one level")

@@ -168,10 +168,10 @@ OUTPUTS_3D_HEART = frozenset({
     "wss_leaflets", "wss_aorta", "velocity_field", "transmembrane_potential",
 })
 
-#: Registered but not offered to jobs (``available=False``) until a validation run has measured their cost and
-#: error (``make validate`` writes them): they run from the CLI and the tests.
+#: What the heart levels' results are and are not (their measured cost and error against the paper are in
+#: ``fidelities.json``, from ``benchmarks/validate_3d_heart.py --publish``).
 _HEART_LIMITS = (
-    "NOT YET VALIDATED (issue #8 open; not offered to jobs): at 2.5 mm the aortic side is built 0.6 cells "
+    "Measured against the paper (issue #8 open): at 2.5 mm the aortic side is built 0.6 cells "
     "wider than asked against its diffuse walls, which with the leaflets' still narrow the effective "
     "orifice to about half the geometric one (at 2.0 mm as well): the mild, moderate and severe jets and "
     "mean TPD are in their grade at 2.5 mm (at 2.0 mm the mild jet is a grade too fast), the normal "
@@ -192,7 +192,6 @@ register(FidelityLevel(
     runner="solver.coupling.heart_level:run_3d_coarse",
     model_defaults="solver.coupling.heart_level:model_defaults",
     cost_rank=20,
-    available=False,
 ))
 register(FidelityLevel(
     name="3d-medium",
@@ -201,7 +200,6 @@ register(FidelityLevel(
     runner="solver.coupling.heart_level:run_3d_medium",
     model_defaults="solver.coupling.heart_level:model_defaults",
     cost_rank=21,
-    available=False,
 ))
 
 

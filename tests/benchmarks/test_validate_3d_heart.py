@@ -81,3 +81,46 @@ def test_the_aortic_inflow_not_leaving_by_the_outlet_is_shown_per_beat(tmp_path)
     assert "| aortic inflow not leaving by the outlet (mL per beat) | 10.1 |" in mild
     moderate = page.split("## moderate")[1]
     assert "| aortic inflow not leaving by the outlet (mL per beat) | — |" in moderate  # numbers missing
+
+
+def _paper_summary(level: str, case: str, scale: float) -> dict:
+    """A summary whose published metrics are the paper's times ``scale``, made under ``level``'s defaults."""
+    from solver import fidelity
+    from solver.paper import case_values, table
+
+    pv = case_values(case)
+    m = {"jet_velocity_peak_m_per_s": pv["jet_velocity_peak_m_per_s"], "tpd_mean_mmHg": pv["tpd_mean_mmHg"],
+         "tpd_peak_mmHg": 2.0 * pv["tpd_mean_mmHg"], "ava_cm2": pv["ava_cm2"],
+         "lv_pressure_peak_mmHg": pv["lv_pressure_peak_mmHg"], "max_wss_aorta_Pa": pv["aortic_wss_max_Pa"],
+         "max_wss_leaflets_Pa": float(table()["leaflet_wss_normal_max_Pa"])}
+    s = _summary(0.0, 0.0, 0.0)
+    s["metrics"] = {k: v * scale for k, v in m.items()}
+    s["convergence"].update({"cpu_s": 2600.0, "cpu_s_per_beat": 1300.0 if level == "3d-coarse" else 2600.0})
+    s["model_fingerprint"] = fidelity.get(level).model_fingerprint()
+    return s
+
+
+def test_publish_measures_the_errors_and_refuses_missing_or_stale_runs(tmp_path):
+    import pytest
+
+    with pytest.raises(SystemExit, match="missing"):
+        V.published_levels(tmp_path, {lv: 1.0 for lv in V.LEVELS})
+    for case in V.CASES:  # 3d-medium on the paper, 3d-coarse 10 % above it everywhere
+        (tmp_path / f"3d-medium-{case}.json").write_text(json.dumps(_paper_summary("3d-medium", case, 1.0)))
+        (tmp_path / f"3d-coarse-{case}.json").write_text(json.dumps(_paper_summary("3d-coarse", case, 1.1)))
+    out = V.published_levels(tmp_path, {"3d-coarse": 400.0, "3d-medium": 600.0})
+    coarse, medium = out["3d-coarse"], out["3d-medium"]
+    assert set(coarse["relative_error"]) == set(V.PUBLISHED)
+    assert all(abs(e - 0.1) < 1e-9 for e in coarse["relative_error"].values())
+    assert all(e < 1e-12 for e in medium["relative_error"].values())
+    # between the grids: 10 % of the finer for the coarse one; order 1 from 2.5 to 2.0 mm puts the finer
+    # one's own at 1 / (1.25 - 1) = 4 times that
+    assert all(abs(e - 0.1) < 1e-9 for e in coarse["discretisation_error"].values())
+    assert all(abs(e - 4.0 * 0.1) < 1e-9 for e in medium["discretisation_error"].values())
+    assert coarse["cpu_s_per_beat"] == 1300.0 and medium["peak_memory_MB"] == 600.0
+    assert coarse["cases"]["severe"]["metrics"]["leaflet_wss_max_Pa"] > 0
+    stale = _paper_summary("3d-coarse", "mild", 1.0)
+    stale["model_fingerprint"] = "0" * 16
+    (tmp_path / "3d-coarse-mild.json").write_text(json.dumps(stale))
+    with pytest.raises(SystemExit, match="current model defaults"):
+        V.published_levels(tmp_path, {lv: 1.0 for lv in V.LEVELS})

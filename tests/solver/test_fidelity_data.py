@@ -45,8 +45,8 @@ def test_docs_page_is_the_data_file_rendered():
 
 def test_every_registered_level_is_measured_and_0d_against_3d_too():
     levels = fidelity.measured()["levels"]
-    # every level offered to jobs is measured (a level registered with available=False, the coupled left
-    # heart until its validation run exists, is not offered and need not be)
+    # every level offered to jobs is measured (a level registered with available=False is not offered and
+    # need not be)
     real = [n for n, lv in fidelity.REGISTRY.items() if not n.startswith("test-") and lv.available]
     assert set(levels) == set(real)
     for name in real:
@@ -56,8 +56,8 @@ def test_every_registered_level_is_measured_and_0d_against_3d_too():
         assert errs and all(math.isfinite(v) and v >= 0 for v in errs.values()), name
         # only outputs the level produces carry an error
         assert set(lv["relative_error"]) <= fidelity.REGISTRY[name].outputs, name
-    # the 0d level's error against the finest 3D level is measured, not assumed
-    finest = max((n for n in real if n.startswith("3d-")), key=lambda n: fidelity.REGISTRY[n].cost_rank)
+    # the 0d level's error against the finest 3D valve level (the scene it drives) is measured, not assumed
+    finest = max((n for n in real if n.startswith("3d-valve-")), key=lambda n: fidelity.REGISTRY[n].cost_rank)
     zero = levels["0d"]
     assert finest in zero["relative_error_finest_3d_reference"]
     assert {"jet_velocity", "tpd"} <= set(zero["relative_error_finest_3d"])
