@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from benchmarks.validate_3d_levels import ASSUMED_ORDER, _rel  # the valve levels' estimate, the same way
 from solver import fidelity
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -295,9 +296,6 @@ PUBLISHED = {
     "wss_aorta": ("max_wss_aorta_Pa", "aortic_wss_max_Pa", CASES),
     "wss_leaflets": ("max_wss_leaflets_Pa", "leaflet_wss_max_Pa", ("normal",)),
 }
-#: Order assumed for the Richardson estimate of the finer level's discretisation error (two grids give
-#: no observed order; the diffuse immersed boundary is first order, tests/solver/ib/test_pipe.py)
-ASSUMED_ORDER = 1.0
 #: The fidelity report's per-case columns, from a heart summary's metrics
 CASE_METRICS = {"jet_velocity_peak_m_per_s": "jet_velocity_peak_m_per_s", "tpd_mean_mmHg": "tpd_mean_mmHg",
                 "tpd_peak_mmHg": "tpd_peak_mmHg", "ava_cm2": "ava_cm2",
@@ -311,10 +309,6 @@ def _paper(case: str, metric: str) -> float:
     if metric == "leaflet_wss_max_Pa":
         return float(table()["leaflet_wss_normal_max_Pa"])
     return case_values(case)[metric]
-
-
-def _rel(a: float, b: float) -> float:
-    return abs(a - b) / max(abs(b), 1e-12)
 
 
 def peak_memory_MB(level: str) -> float:
