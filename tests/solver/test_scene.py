@@ -87,3 +87,13 @@ def test_a_target_between_the_3d_levels_picks_the_one_that_meets_it():
         p = plan(outputs, {out: target})
         meeting = [n for n in levels if errs.get(n, float("inf")) <= target]
         assert p.fidelity == meeting[0], (out, errs, p)
+
+
+def test_what_only_the_coupled_heart_gives_is_planned_at_its_cheaper_grid():
+    # the transmembrane potential and the velocity on the symmetry plane come from the heart levels only
+    for out in ("transmembrane_potential", "velocity_field"):
+        assert _levels_producing(out)[0] == "3d-coarse"
+        assert plan([out]).fidelity == "3d-coarse"
+    # with the Wiggers diagram as well, still the heart; the Wiggers diagram alone stays at 0d
+    assert plan(["wiggers", "transmembrane_potential"]).fidelity == "3d-coarse"
+    assert plan(["wiggers"]).fidelity == "0d"
