@@ -32,7 +32,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks.validate_3d_levels import ASSUMED_ORDER, _rel  # the valve levels' estimate, the same way
+from benchmarks.validate_3d_levels import ASSUMED_ORDER, _git_commit, _rel  # as the valve levels do
 from solver import fidelity
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -389,12 +389,10 @@ def publish(results: Path) -> None:
     load = os.getloadavg()[0]
     levels = published_levels(results, {lv: peak_memory_MB(lv) for lv in LEVELS})
     json.dumps(levels, allow_nan=False)  # a non-finite measurement raises here: nothing written
-    from solver.output.provenance import git_commit
-
     machine = {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
                "load_average_1min_at_start": round(load, 2),
                "load_average_1min_at_end": round(os.getloadavg()[0], 2),
-               "cpus": os.cpu_count(), "git_commit": git_commit(),
+               "cpus": os.cpu_count(), "git_commit": _git_commit(),
                "wall_s": round(time.perf_counter() - t0, 1)}
     now = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
     update_measured(levels, "python benchmarks/validate_3d_heart.py --publish", now, machine)
