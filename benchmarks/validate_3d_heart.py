@@ -32,7 +32,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks.validate_3d_levels import ASSUMED_ORDER, _git_commit, _rel  # as the valve levels do
+from benchmarks.validate_3d_levels import ASSUMED_ORDER, _rel, machine_record  # as the valve levels do
 from solver import fidelity
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -317,7 +317,7 @@ def peak_memory_MB(level: str) -> float:
     import subprocess
     import sys
 
-    code = ("import resource, sys; from solver.case import Case; "
+    code = ("import resource; from solver.case import Case; "
             "from solver.coupling.heart_level import RESOLUTIONS_MM, scene_parameters; "
             "from solver.coupling.heart_run import run_heart; "
             f"run_heart(Case(severity='normal'), beats=0.01, "
@@ -379,7 +379,6 @@ def published_levels(results: Path, memory: dict[str, float]) -> dict[str, dict[
 
 def publish(results: Path) -> None:
     import os
-    import platform
 
     from benchmarks.fidelity_report import write as write_fidelity_report
     from solver.fidelity import update_measured
@@ -389,11 +388,7 @@ def publish(results: Path) -> None:
     load = os.getloadavg()[0]
     levels = published_levels(results, {lv: peak_memory_MB(lv) for lv in LEVELS})
     json.dumps(levels, allow_nan=False)  # a non-finite measurement raises here: nothing written
-    machine = {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
-               "load_average_1min_at_start": round(load, 2),
-               "load_average_1min_at_end": round(os.getloadavg()[0], 2),
-               "cpus": os.cpu_count(), "git_commit": _git_commit(),
-               "wall_s": round(time.perf_counter() - t0, 1)}
+    machine = machine_record(t0, load)
     now = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
     update_measured(levels, "python benchmarks/validate_3d_heart.py --publish", now, machine)
     write_fidelity_report()

@@ -203,6 +203,15 @@ def _git_commit() -> str:
     return git_commit() + ("+uncommitted changes in solver/" if dirty else "")
 
 
+def machine_record(t0: float, load_start: float) -> dict:
+    """The ``machine`` record of a validation run that started at ``perf_counter() == t0`` with the
+    1-minute load average ``load_start``."""
+    return {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
+            "load_average_1min_at_start": round(load_start, 2),
+            "load_average_1min_at_end": round(os.getloadavg()[0], 2), "cpus": os.cpu_count(),
+            "git_commit": _git_commit(), "wall_s": round(time.perf_counter() - t0, 1)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--child", help=argparse.SUPPRESS)
@@ -218,10 +227,7 @@ def main() -> None:
     load_start = os.getloadavg()[0]
     levels, _ = measure(labels)
     now = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-    machine = {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
-               "load_average_1min_at_start": round(load_start, 2),
-               "load_average_1min_at_end": round(os.getloadavg()[0], 2), "cpus": os.cpu_count(),
-               "git_commit": _git_commit(), "wall_s": round(time.perf_counter() - t0, 1)}
+    machine = machine_record(t0, load_start)
     print(json.dumps(levels, indent=1, default=float))
     if not args.no_write:
         from benchmarks.fidelity_report import write as write_fidelity_report
