@@ -100,6 +100,18 @@ def first_systole(label: str, overrides: dict[str, float], until_s: float, spaci
             **{k: m.get(k, math.nan) for k in KEYS}, **aortic_volumes(s)}
 
 
+def _first_systole_or_reason(label: str, overrides: dict[str, float], until_s: float, spacing_mm: float,
+                             severity: str) -> dict:
+    """:func:`first_systole`, or the variant's label, overrides and the reason it could not run (a scene
+    whose parts collide, say), so that one bad variant does not lose the others' runs."""
+    from solver.errors import InputError
+
+    try:
+        return first_systole(label, overrides, until_s, spacing_mm, severity)
+    except InputError as e:
+        return {"label": label, "overrides": overrides, "error": str(e)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS))
@@ -112,8 +124,10 @@ def main() -> None:
     variants = [parse_variant(v) for v in a.variants]
     n = len(variants)
     with ProcessPoolExecutor(max_workers=min(2, n)) as pool:
-        runs = list(pool.map(first_systole, [v[0] for v in variants], [v[1] for v in variants],
+        runs = list(pool.map(_first_systole_or_reason, [v[0] for v in variants], [v[1] for v in variants],
                              [a.until] * n, [a.spacing_mm] * n, [a.case] * n))
+    failed = [r for r in runs if "error" in r]
+    runs = [r for r in runs if "error" not in r]
     print(f"{'variant':12s} {'k_Ta':>5s} {'v_max':>5s} {'eject ms':>8s} {'SV mL':>6s} {'Q peak':>6s} "
           f"{'jet':>5s} {'TPD':>5s} {'LV':>5s} {'Ao':>5s} {'AVA':>5s} {'GOA':>5s} {'open':>5s} "
           f"{'leak mL':>7s} {'back mL':>7s}")
@@ -125,7 +139,11 @@ def main() -> None:
               f"{r['lv_pressure_peak_mmHg']:5.0f} {r['aortic_pressure_systolic_mmHg']:5.0f} "
               f"{r['ava_continuity_cm2']:5.2f} {r['ava_geometric_cm2']:5.2f} {r['aortic_opening_mean']:5.2f} "
               f"{r['aortic_leak_mL']:7.1f} {r['aortic_regurgitant_volume_mL']:7.1f}")
-    a.out.write_text(json.dumps(runs, indent=1, allow_nan=True) + "\n")
+    for r in failed:
+        print(f"{r['label']:12s} failed: {r['error']}")
+    a.out.write_text(json.dumps(runs + failed, indent=1, allow_nan=True) + "\n")
+    if failed:
+        raise SystemExit(f"{len(failed)} of {n} variants failed (the others are kept in {a.out}).")
 
 
 if __name__ == "__main__":

@@ -31,3 +31,10 @@ def test_the_aortic_leak_is_what_the_valve_let_in_less_the_outlet_and_the_compli
     assert v["aortic_valve_net_mL"] == pytest.approx(50.0) and v["outlet_mL"] == pytest.approx(30.0)
     assert v["aortic_wall_mL"] == pytest.approx(-5.0)  # the compliance gave volume back
     assert v["aortic_leak_mL"] == pytest.approx(25.0)
+
+
+def test_a_variant_whose_parts_collide_reports_why_instead_of_losing_the_others():
+    from benchmarks.heart_force_velocity import _first_systole_or_reason
+
+    r = _first_systole_or_reason("too tall", {"geometry.stj_diameter_mm": 28.0}, 0.01, 2.5, "normal")
+    assert r["label"] == "too tall" and "box" in r["error"], r
