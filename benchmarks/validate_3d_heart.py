@@ -32,7 +32,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks.validate_3d_levels import ASSUMED_ORDER, _rel, machine_record  # as the valve levels do
+from benchmarks.validate_3d_levels import (  # as the valve levels do
+    ASSUMED_ORDER,
+    _paper_value,
+    _rel,
+    machine_record,
+)
 from solver import fidelity
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -303,14 +308,6 @@ CASE_METRICS = {"jet_velocity_peak_m_per_s": "jet_velocity_peak_m_per_s", "tpd_m
                 "lv_pressure_peak_mmHg": "lv_pressure_peak_mmHg"}
 
 
-def _paper(case: str, metric: str) -> float:
-    from solver.paper import case_values, table
-
-    if metric == "leaflet_wss_max_Pa":
-        return float(table()["leaflet_wss_normal_max_Pa"])
-    return case_values(case)[metric]
-
-
 def peak_memory_MB(level: str) -> float:
     """Peak resident memory (MB) of a child process that builds ``level``'s scene for the normal case and
     runs its first 10 ms (the arrays a run holds are all made by then)."""
@@ -345,7 +342,8 @@ def published_levels(results: Path, memory: dict[str, float]) -> dict[str, dict[
     out: dict[str, dict[str, Any]] = {}
     for level, cases in found.items():
         per_beat = [c["convergence"]["cpu_s_per_beat"] for c in cases.values()]
-        errs = {o: max(_rel(cases[c]["metrics"][m], _paper(c, pm)) for c in which)
+        errs = {o: max(_rel(cases[c]["metrics"][m], pv) for c in which
+                       if (pv := _paper_value(c, pm)) is not None)
                 for o, (m, pm, which) in PUBLISHED.items()}
         out[level] = {
             "cpu_s_per_beat": sum(per_beat) / len(per_beat),
