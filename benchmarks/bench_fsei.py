@@ -82,7 +82,7 @@ import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
+from dataclasses import dataclass, replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numba  # noqa: E402
@@ -807,7 +807,8 @@ def parse_variant(text: str) -> dict:
 def measure_coupled(h_mm: float, steps: int, warm: int, threads: int, severity: str = "normal",
                     ep_active_ms: float = EP_ACTIVE_MS, checkpoint: Path | None = None,
                     variant: dict | None = None, log=print) -> dict:
-    """The coupled scene of ``build_heart_scene`` at ``h_mm`` with ``HeartRun``'s hooks, timed by part
+    """The heart levels' scene at ``h_mm`` (``heart_level.scene_parameters``, its hydraulic offset included;
+    ``variant`` overrides it) with ``HeartRun``'s hooks, timed by part
     over ``steps`` fluid steps in two windows (a third from ``checkpoint`` if given):
 
     - ``rest``: from rest after ``warm`` untimed steps (Numba compiled or loaded from its cache);
@@ -821,13 +822,14 @@ def measure_coupled(h_mm: float, steps: int, warm: int, threads: int, severity: 
 
     The bandwidth (STREAM triad) and the Poisson transforms are measured in the same process."""
     from solver.case import Case
+    from solver.coupling.heart_level import scene_parameters
     from solver.coupling.heart_run import HeartRun
-    from solver.coupling.heart_scene import HeartSceneParameters, build_heart_scene
+    from solver.coupling.heart_scene import build_heart_scene
 
     numba.set_num_threads(threads)
     t0 = time.perf_counter()
     variant = dict(variant or {})
-    params = HeartSceneParameters(spacing_mm=h_mm, threads=threads, **variant)
+    params = replace(scene_parameters(h_mm), threads=threads, **variant)
     scene = build_heart_scene(Case(severity=severity), params)
     run = HeartRun(scene)
     build = time.perf_counter() - t0

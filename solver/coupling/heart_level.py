@@ -43,16 +43,19 @@ CancelFn = Callable[[], bool]
 RESOLUTIONS_MM = {"3d-coarse": 2.5, "3d-medium": 2.0}
 #: Beats run from rest; the first is discarded by the metrics.
 BEATS = 2
-#: The aortic side built this many cells wider in radius than the anatomy asks
-#: (:attr:`solver.coupling.heart_scene.HeartSceneParameters.aortic_hydraulic_offset_cells`).
+#: The aortic side built this many millimetres wider in radius than the anatomy asks, at every grid
+#: (:attr:`solver.coupling.heart_scene.HeartSceneParameters.aortic_hydraulic_offset_cells` is this over
+#: the spacing), so that both levels see the same built anatomy and their difference is the grid's alone.
 #: ``benchmarks/heart_lumen_profile.py`` (normal case from rest to its peak ejection at 0.29 s, 2.5 mm):
 #: 6 mm below the annulus the plug that carries the flux at the core velocity had a radius 0.83 cells
 #: short of the wall markers' (7.9 of 10 mm; the real boundary layer there is about 0.1 cells), so the
 #: lumen the blood saw was 0.8 of the radius built; built 0.6 cells wider the plug's radius was 9.3 mm
 #: (0.93 of the asked 10; the deficit 0.88 cells) and the peak flow rose from 459 to 689 mL/s, the
 #: vena contracta's flux over the peak velocity from 0.98 to 1.59 cm^2. 0.6 is the most the default
-#: anatomy takes at 2.5 mm before the root meets the atrium.
-HYDRAULIC_OFFSET_CELLS = 0.6
+#: anatomy takes at 2.5 mm before the root meets the atrium. In millimetres that is 1.5 mm: 0.6 cells at
+#: 2.5 mm, 0.75 at 2.0 mm (where 0.8 meets the atrium). At 2.0 mm, against 0.6 cells there, it moved the
+#: mild case's jet from 3.06 to 2.83 m/s (docs/left-heart.md, "The offset the 2.0 mm grid takes").
+HYDRAULIC_OFFSET_MM = 1.5
 
 MODEL_NAME = ("left heart, 3D FSEI (monodomain EP, Nash-Panfilov tension, Guccione myocardium immersed "
               "in the blood (Peskin type), rigid LA / base, a rigid aorta with its compliance as a sink "
@@ -64,7 +67,8 @@ def scene_parameters(spacing_mm: float) -> HeartSceneParameters:
     """The scene the heart levels run at ``spacing_mm``."""
     from solver.coupling.heart_scene import HeartSceneParameters
 
-    return HeartSceneParameters(spacing_mm=spacing_mm, aortic_hydraulic_offset_cells=HYDRAULIC_OFFSET_CELLS)
+    return HeartSceneParameters(spacing_mm=spacing_mm,
+                                aortic_hydraulic_offset_cells=HYDRAULIC_OFFSET_MM / spacing_mm)
 
 
 #: Anatomy parameters added after results were computed, each at the value that builds the earlier

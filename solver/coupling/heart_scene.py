@@ -188,7 +188,7 @@ class HeartSceneParameters:
     #: ``geometry`` says, and the calcified band's free orifice as much wider, so that the lumen the
     #: blood sees through the direct forcing's diffuse layer is the one asked for (built_geometry,
     #: built_blocked_fraction; 0: as ``geometry`` says; the heart levels' value and its measurement:
-    #: solver.coupling.heart_level.HYDRAULIC_OFFSET_CELLS)
+    #: solver.coupling.heart_level.HYDRAULIC_OFFSET_MM)
     aortic_hydraulic_offset_cells: float = 0.0
     geometry: LeftHeartParameters = field(default_factory=LeftHeartParameters)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 
@@ -25,12 +26,14 @@ def test_the_stored_fingerprints_are_the_current_defaults():
 def test_every_level_has_its_own_fingerprint_and_the_defaults_are_the_ones_it_runs():
     prints = [fidelity.compute_fingerprint(fidelity.get(n)) for n in PRODUCTION]
     assert len(set(prints)) == len(prints)
-    from solver.coupling.heart_level import HYDRAULIC_OFFSET_CELLS, model_defaults
+    from solver.coupling.heart_level import HYDRAULIC_OFFSET_MM, model_defaults
     from solver.coupling.heart_scene import HeartSceneParameters
 
     doc = model_defaults("3d-coarse")
     assert doc["scene"]["lv_k_ta_kPa"] == HeartSceneParameters().lv_k_ta_kPa
-    assert doc["scene"]["aortic_hydraulic_offset_cells"] == HYDRAULIC_OFFSET_CELLS
+    for name in ("3d-coarse", "3d-medium"):  # the same built anatomy at both levels
+        scene = model_defaults(name)["scene"]
+        assert math.isclose(scene["aortic_hydraulic_offset_cells"] * scene["spacing_mm"], HYDRAULIC_OFFSET_MM)
     assert doc["scene"]["spacing_mm"] == 2.5 and model_defaults("3d-medium")["scene"]["spacing_mm"] == 2.0
     assert doc["scene"]["geometry"]["aortic_diameter_mm"] == 20.0  # the anatomy is in it
 
