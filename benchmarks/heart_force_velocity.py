@@ -56,13 +56,28 @@ def parse_variant(text: str) -> tuple[str, dict[str, float]]:
 def scene_with(overrides: dict[str, float], spacing_mm: float) -> HeartSceneParameters:
     """The heart levels' scene at ``spacing_mm`` (:func:`solver.coupling.heart_level.scene_parameters`)
     with ``overrides``; a key ``geometry.NAME`` sets the anatomy's
-    :class:`solver.geometry.left_heart.LeftHeartParameters` field ``NAME``."""
+    :class:`solver.geometry.left_heart.LeftHeartParameters` field ``NAME``. A field whose default is a
+    whole number (``ib_iterations``) takes the value as an int, and refuses a fraction."""
     from solver.coupling.heart_level import scene_parameters
 
     base = scene_parameters(spacing_mm)
-    geo = {k.split(".", 1)[1]: v for k, v in overrides.items() if k.startswith("geometry.")}
-    rest = {k: v for k, v in overrides.items() if not k.startswith("geometry.")}
+    geo = _typed(base.geometry,
+                 {k.split(".", 1)[1]: v for k, v in overrides.items() if k.startswith("geometry.")})
+    rest = _typed(base, {k: v for k, v in overrides.items() if not k.startswith("geometry.")})
     return replace(base, geometry=replace(base.geometry, **geo), **rest)  # type: ignore[arg-type]
+
+
+def _typed(base: object, overrides: dict[str, float]) -> dict[str, float | int]:
+    """``overrides`` with the values of ``base``'s int fields made ints (a fraction is an InputError)."""
+    from solver.errors import InputError
+
+    out: dict[str, float | int] = dict(overrides)
+    for k, v in overrides.items():
+        if type(getattr(base, k, None)) is int:
+            if not float(v).is_integer():
+                raise InputError(f"{k} takes a whole number; got {v}.", field=k)
+            out[k] = int(v)
+    return out
 
 
 def aortic_volumes(s: dict[str, np.ndarray]) -> dict[str, float]:

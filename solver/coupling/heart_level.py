@@ -54,7 +54,7 @@ BEATS = 2
 #: vena contracta's flux over the peak velocity from 0.98 to 1.59 cm^2. 0.6 is the most the default
 #: anatomy takes at 2.5 mm before the root meets the atrium. In millimetres that is 1.5 mm: 0.6 cells at
 #: 2.5 mm, 0.75 at 2.0 mm (where 0.8 meets the atrium). At 2.0 mm, against 0.6 cells there, it moved the
-#: mild case's jet from 3.06 to 2.83 m/s (docs/left-heart.md, "The offset the 2.0 mm grid takes").
+#: mild case's jet from 3.06 to 2.83 m/s (docs/left-heart.md, "The second resolution, two beats").
 HYDRAULIC_OFFSET_MM = 1.5
 
 MODEL_NAME = ("left heart, 3D FSEI (monodomain EP, Nash-Panfilov tension, Guccione myocardium immersed "

@@ -22,6 +22,16 @@ def test_variants_parse_into_scene_parameters():
             parse_variant(bad)
 
 
+def test_a_whole_number_field_takes_an_int_and_refuses_a_fraction():
+    from benchmarks.heart_force_velocity import scene_with
+    from solver.errors import InputError
+
+    p = scene_with({"ib_iterations": 2.0, "channel_damping": 0.25}, 2.5)
+    assert p.ib_iterations == 2 and type(p.ib_iterations) is int and p.channel_damping == 0.25
+    with pytest.raises(InputError, match="ib_iterations takes a whole number"):
+        scene_with({"ib_iterations": 2.5}, 2.5)
+
+
 def test_the_aortic_leak_is_what_the_valve_let_in_less_the_outlet_and_the_compliance():
     t = np.linspace(0.0, 0.5, 11)
     ramp = t / 0.5  # trapezoids are exact on linear records
