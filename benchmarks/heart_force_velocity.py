@@ -118,12 +118,12 @@ def first_systole(label: str, overrides: dict[str, float], until_s: float, spaci
 def _first_systole_or_reason(label: str, overrides: dict[str, float], until_s: float, spacing_mm: float,
                              severity: str) -> dict:
     """:func:`first_systole`, or the variant's label, overrides and the reason it could not run (a scene
-    whose parts collide, say), so that one bad variant does not lose the others' runs."""
-    from solver.errors import InputError
+    whose parts collide, or one that diverges), so that one bad variant does not lose the others' runs."""
+    from solver.errors import InputError, SolverDiverged
 
     try:
         return first_systole(label, overrides, until_s, spacing_mm, severity)
-    except InputError as e:
+    except (InputError, SolverDiverged) as e:
         return {"label": label, "overrides": overrides, "error": str(e)}
 
 

@@ -48,3 +48,10 @@ def test_a_variant_whose_parts_collide_reports_why_instead_of_losing_the_others(
 
     r = _first_systole_or_reason("too tall", {"geometry.stj_diameter_mm": 28.0}, 0.01, 2.5, "normal")
     assert r["label"] == "too tall" and "box" in r["error"], r
+
+
+def test_a_variant_that_diverges_reports_its_reason():
+    from benchmarks.heart_force_velocity import _first_systole_or_reason
+
+    r = _first_systole_or_reason("big step", {"dt_scale": 20.0, "tissue_drag": 0.0}, 0.02, 3.0, "normal")
+    assert r["label"] == "big step" and r["error"], r

@@ -91,6 +91,21 @@ def test_bad_inputs_and_divergence():
     assert math.isfinite(exc.value.time_s)
 
 
+def test_a_run_whose_blood_outruns_any_jet_fails_with_its_cause():
+    """A slow blow-up passes the fluid's own checks (their energy reference resets every chunk, the step
+    follows the CFL down); the run's sampler fails it once any cavity's blood is faster than any jet."""
+    from solver.coupling.heart_run import MAX_BLOOD_SPEED_M_PER_S
+
+    run = run_heart(Case(severity="normal"), beats=0.0005, params=PARAMS)
+    fl = run.scene.fluid
+    run._sample(fl, fl.step_count, fl.time_s, 0.0)  # from rest: far below the bound
+    i, j, k = (int(c[0]) for c in np.nonzero(run.scene.sensors["masks"]["lv"]))
+    fl.padded["u"][1 + i, 1 + j, 1 + k] = 4.0 * MAX_BLOOD_SPEED_M_PER_S  # one face of one LV cell
+    with pytest.raises(SolverDiverged, match="Blood speed") as exc:
+        run._sample(fl, fl.step_count, fl.time_s, 0.0)
+    assert exc.value.cause == "speed" and exc.value.step == fl.step_count
+
+
 def test_aortic_compliance_is_a_share_of_the_cases_arterial_compliance():
     """The aorta's 0.5 mL/mmHg is its share of the 0D model's 1.55; a Case with its own (stiffer) total
     keeps the share and the Windkessel the rest, so the total is the Case's."""
