@@ -97,6 +97,10 @@ class HeartSceneParameters:
     #: 15 mm at 200 N/m above the 4 mm clamp: tets inverted in early systole, 0.265 s, so it is off)
     apex_tether_mm: float = 0.0
     apex_tether_N_per_m: float = 100.0
+    #: direct-forcing sweeps per substep on the rigid walls and the leaflets. Normal case, first systole
+    #: at 2.5 mm (docs/left-heart.md, "The wall's layer"): 3 sweeps took the peak jet from 2.39 to
+    #: 2.33 m/s and 2 to 2.21, with the aorta leaking 15.3 and 25.0 mL to the bath instead of 10.4;
+    #: with 1 the run diverged (16 m/s at 9 ms from rest)
     ib_iterations: int = 4
     #: the endocardium's forces spread at (and its nodes moved with) k x k points per surface triangle
     #: (ImmersedSolid's sealed surface; 0: at the nodes only). In systole at 2.5 mm (10 ms from the
