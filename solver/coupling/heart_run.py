@@ -58,15 +58,6 @@ class Observer(Protocol):
 
     def restore(self, st: dict[str, np.ndarray]) -> None: ...
 
-#: a blood speed above this anywhere in the cavities (m/s) fails the run as diverged: the fastest jets of
-#: critical stenoses are 6-7 m/s (4 v^2 = 900 mmHg across the valve at 15). The fluid's own checks reset
-#: their energy reference at every ``advance`` chunk and its step follows the CFL limit down, so a run
-#: that blows up slowly passed them: the normal case with one direct-forcing sweep (``ib_iterations=1``,
-#: 2.5 mm, ``benchmarks/heart_force_velocity.py``) reached a 110 m/s "jet" and 3e5 mmHg in the LV by
-#: 0.55 s and wrote them as its metrics. The kept runs stay far below it (the severe 2.0 mm run's step
-#: never fell to its CFL limit, so |u| < 11.3 m/s everywhere; its peak jet was 5.4 m/s).
-MAX_BLOOD_SPEED_M_PER_S = 15.0
-
 
 class HeartRun:
     """A coupled run in progress: the scene, its hooks and its records (see the module docstring)."""
@@ -115,16 +106,10 @@ class HeartRun:
         s = sc.sensors
         pr = s["probes"].pressures(fl)
         sq = centred_speed_squared(fl, self._sq, self._work)
-        cavity = sq[self._heart_mask]
-        ke = 0.5 * RHO_BLOOD * sc.box.cell_volume * float(cavity.sum())
+        ke = 0.5 * RHO_BLOOD * sc.box.cell_volume * float(sq[self._heart_mask].sum())
         if not math.isfinite(ke):
             raise SolverDiverged(f"Kinetic energy is not finite at step {step}.", step=step, time_s=time_s,
                                  cause="nan")
-        top = math.sqrt(float(cavity.max()))
-        if top > MAX_BLOOD_SPEED_M_PER_S:
-            raise SolverDiverged(f"Blood speed {top:.3g} m/s in the heart at step {step}, t = {time_s:.6g} "
-                                 f"s, above the {MAX_BLOOD_SPEED_M_PER_S:g} m/s no blood reaches: the run "
-                                 "diverged.", step=step, time_s=time_s, cause="speed")
         q = sc.valves.opening
         goa = sc.valves.geometric_orifice_areas(valves=("aortic",))["aortic"]
         q_in = sum(e.plug.flux(fl) for e in sc.inlets)

@@ -69,6 +69,15 @@ RHO_BLOOD = 1060.0
 NU_BLOOD = 3.5e-6
 
 
+#: a velocity component faster than this anywhere in the box (m/s) fails the run as diverged (the fluid's
+#: ``TimeStepping.speed_abort_m_per_s``): the fastest jets of critical stenoses are 6-7 m/s (4 v^2 = 900
+#: mmHg across the valve at 15). The fluid's other checks let a slow blow-up through: the normal case
+#: with one direct-forcing sweep (``ib_iterations=1``, 2.5 mm, ``benchmarks/heart_force_velocity.py``)
+#: reached a 110 m/s "jet" and 3e5 mmHg in the LV by 0.55 s and wrote them as its metrics. The kept runs
+#: stay below it (their steps never fell to the CFL limit, so |u| + |v| + |w| < 11.3 m/s everywhere).
+MAX_BLOOD_SPEED_M_PER_S = 15.0
+
+
 @dataclass(frozen=True)
 class HeartSceneParameters:
     """Numerical and physiological settings of the coupled scene (the Case gives the valve)."""
@@ -462,7 +471,8 @@ def build_heart_scene(case: Case, params: HeartSceneParameters | None = None) ->
         ramp = np.clip((p.apex_tether_mm - z) / (p.apex_tether_mm - p.apex_clamp_mm), 0.0, 1.0)
         immersed.add_tether(np.where(solid.clamped, 0.0, p.apex_tether_N_per_m * ramp))
     dt_solid = p.dt_scale * immersed.time_step_estimate()
-    stepping = TimeStepping(viscous="explicit", cfl=p.cfl, advection=p.advection, dt_max_s=dt_solid)
+    stepping = TimeStepping(viscous="explicit", cfl=p.cfl, advection=p.advection, dt_max_s=dt_solid,
+                            speed_abort_m_per_s=MAX_BLOOD_SPEED_M_PER_S)
     fluid = FluidSolver(box, FluidParameters(kinematic_viscosity_m2_per_s=p.viscosity_m2_per_s,
                                              density_kg_per_m3=RHO_BLOOD),
                         stepping, threads=p.threads, planner_effort="FFTW_ESTIMATE")

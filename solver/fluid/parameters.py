@@ -102,6 +102,10 @@ class TimeStepping:
     cfl_abort : a step whose CFL exceeds this raises SolverDiverged (RK3 is unstable above sqrt 3).
     energy_growth_abort : kinetic energy above this factor times the reference (the larger of the
         energy at the start of ``advance`` and that of the boundary velocities) raises SolverDiverged.
+    speed_abort_m_per_s : a velocity component (|u|, |v| or |w|) faster than this anywhere raises
+        SolverDiverged (a ceiling the scene knows no flow of its own reaches; inf: none). The energy
+        check's reference restarts with every ``advance``, and the adaptive step follows a growing
+        velocity down, so a local blow-up driven in chunks passes the other two checks.
     advection : name in :data:`ADVECTION_SCHEMES`: ``"central"`` (default, energy-conserving) or an
         upwind-biased, dissipative scheme for coarse grids at high cell Reynolds numbers
         (``"upwind3"``, ``"upwind3_ke"``; docs/fluid-advection.md).
@@ -115,6 +119,7 @@ class TimeStepping:
     cfl_abort: float = 1.7
     energy_growth_abort: float = 100.0
     advection: str = "central"
+    speed_abort_m_per_s: float = math.inf
 
     def __post_init__(self) -> None:
         if self.scheme not in TIME_STEPPERS:
@@ -132,6 +137,8 @@ class TimeStepping:
             raise InputError("viscous_number and dt_max_s must be > 0.", field="dt_max_s")
         if not self.energy_growth_abort > 1.0:
             raise InputError("energy_growth_abort must be > 1.", field="energy_growth_abort")
+        if not self.speed_abort_m_per_s > 0.0:
+            raise InputError("speed_abort_m_per_s must be > 0.", field="speed_abort_m_per_s")
 
     @property
     def coefficients(self) -> RK3Coefficients:

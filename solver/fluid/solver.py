@@ -635,6 +635,11 @@ class FluidSolver:
         if not (math.isfinite(self._ke) and math.isfinite(self._cfl_rate)):
             raise SolverDiverged(f"Fluid solution is not finite (NaN/Inf) {where}.", step=self.step_count,
                                  time_s=self.time_s, cause="nan")
+        if self._max_vel > st.speed_abort_m_per_s:
+            raise SolverDiverged(f"Velocity {self._max_vel:.3g} m/s above the bound "
+                                 f"{st.speed_abort_m_per_s:g} m/s no flow of the scene reaches {where}: the "
+                                 "run diverged.",
+                                 step=self.step_count, time_s=self.time_s, cause="speed")
         cfl = self._cfl_rate * dt
         if cfl > st.cfl_abort:
             raise SolverDiverged(f"CFL {cfl:.3g} above the bound {st.cfl_abort} {where}.",

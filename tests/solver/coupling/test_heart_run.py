@@ -92,17 +92,17 @@ def test_bad_inputs_and_divergence():
 
 
 def test_a_run_whose_blood_outruns_any_jet_fails_with_its_cause():
-    """A slow blow-up passes the fluid's own checks (their energy reference resets every chunk, the step
-    follows the CFL down); the run's sampler fails it once any cavity's blood is faster than any jet."""
-    from solver.coupling.heart_run import MAX_BLOOD_SPEED_M_PER_S
+    """A slow blow-up passes the fluid's energy check (its reference restarts every chunk) and its CFL
+    (the step follows it down); the heart's scene fails it once any blood is faster than any jet."""
+    from solver.coupling.heart_scene import MAX_BLOOD_SPEED_M_PER_S
 
     run = run_heart(Case(severity="normal"), beats=0.0005, params=PARAMS)
     fl = run.scene.fluid
-    run._sample(fl, fl.step_count, fl.time_s, 0.0)  # from rest: far below the bound
-    i, j, k = (int(c[0]) for c in np.nonzero(run.scene.sensors["masks"]["lv"]))
-    fl.padded["u"][1 + i, 1 + j, 1 + k] = 4.0 * MAX_BLOOD_SPEED_M_PER_S  # one face of one LV cell
-    with pytest.raises(SolverDiverged, match="Blood speed") as exc:
-        run._sample(fl, fl.step_count, fl.time_s, 0.0)
+    assert fl.stepping.speed_abort_m_per_s == MAX_BLOOD_SPEED_M_PER_S
+    _, j, k = (int(c[0]) for c in np.nonzero(run.scene.sensors["masks"]["lv"]))
+    fl.padded["u"][:, 1 + j, 1 + k] = 10.0 * MAX_BLOOD_SPEED_M_PER_S  # a row through the LV: divergence-free
+    with pytest.raises(SolverDiverged, match="above the bound 15 m/s") as exc:
+        fl.advance(steps=1)
     assert exc.value.cause == "speed" and exc.value.step == fl.step_count
 
 

@@ -42,6 +42,20 @@ def test_runaway_energy():
     assert e.value.cause == "energy" and e.value.time_s < 1.0
 
 
+def test_a_velocity_above_the_scenes_ceiling_fails_though_the_energy_grows_slowly():
+    # a steady push whose energy grows far less than 100 x per advance: chunked, the energy check
+    # restarts each time and never fires; the speed ceiling does
+    fluid = _fluid(speed_abort_m_per_s=3.0)
+    fluid.add_forcing(lambda stage: stage.fz.fill(2.0))
+    with pytest.raises(SolverDiverged) as e:
+        for _ in range(40):
+            fluid.advance(duration=0.05)
+    assert e.value.cause == "speed" and "above the bound 3 m/s" in str(e.value)
+    assert e.value.time_s == pytest.approx(1.5, abs=0.06)  # w = 2 t passes 3 m/s at t = 1.5
+    with pytest.raises(InputError, match="speed_abort"):
+        TimeStepping(speed_abort_m_per_s=0.0)
+
+
 def test_bad_names_are_input_errors():
     with pytest.raises(InputError):
         TimeStepping(viscous="implicit_euler")
